@@ -1,0 +1,1 @@
+int huygens_kernel_version(void) { return 1; }

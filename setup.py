@@ -1,0 +1,40 @@
+from glob import glob
+
+from setuptools import Extension, setup
+
+PACKAGE = "huygens_ros"
+EXECUTABLES = ["clock", "photogate", "analyzer", "player"]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=[PACKAGE, f"{PACKAGE}.nodes", f"{PACKAGE}.bag"],
+    # The exact event loop in C for whole runs and maps; loaded with ctypes, no Python API.
+    ext_modules=[
+        Extension(
+            f"{PACKAGE}._kernel",
+            sources=[f"{PACKAGE}/_kernel.c"],
+            extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
+            py_limited_api=True,
+        )
+    ],
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+        # Where `ros2 run huygens_ros <exe>` looks (pip puts console scripts in bin/).
+        (f"lib/{PACKAGE}", [f"scripts/{exe}" for exe in EXECUTABLES]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="huygens_ros developers",
+    maintainer_email="huygens_ros@example.org",
+    description="Digital twin of Huygens' sympathy of clocks on ROS 2",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "huygens-rig = huygens_ros.rig:main",
+        ],
+    },
+)
