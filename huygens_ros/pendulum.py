@@ -103,16 +103,19 @@ class Pendulum:
             n += 1
         return n
 
-    def _rest_time(self) -> float:
-        """When friction stops the swing in this cycle (inf if it reaches the kick)."""
+    def _rest(self) -> tuple[float, float, float]:
+        """(time, theta, radius before) where friction stops the swing in this cycle.
+
+        The time is inf if the swing reaches the kick point.
+        """
         R, theta = self.R, self.theta
         if theta < HALF_PI:
             if R <= self.loss:
-                return self.t + (HALF_PI - theta) / self.omega
+                return self.t + (HALF_PI - theta) / self.omega, HALF_PI, R
             R -= self.loss
         if theta < THREE_HALF_PI and R <= self.loss:
-            return self._time_of(THREE_HALF_PI)
-        return INF
+            return self._time_of(THREE_HALF_PI), THREE_HALF_PI, R
+        return INF, 0.0, 0.0
 
     def _time_of(self, b: float) -> float:
         """Time the phase reaches b (> theta, <= 2pi) in this cycle."""
@@ -123,16 +126,17 @@ class Pendulum:
             return tp + (b - (PI + self.noise)) / self.omega
         return self.t + (b - self.theta) / self.omega
 
-    def _theta_at(self, t: float) -> float:
+    def _theta_at(self, t: float) -> tuple[float, bool]:
+        """Phase at t within this cycle, and whether the noise rotation at pi was passed."""
         if self.noise != 0.0 and self.theta < PI:
             tp = self.t + (PI - self.theta) / self.omega
             if t >= tp:
-                return PI + self.noise + self.omega * (t - tp)
-        return self.theta + self.omega * (t - self.t)
+                return PI + self.noise + self.omega * (t - tp), True
+        return self.theta + self.omega * (t - self.t), False
 
     def next_kick_time(self) -> float:
         """Time of the next kick if no impulse arrives first (inf if there is none)."""
-        if self.resting or not self.driven or self._rest_time() < INF:
+        if self.resting or not self.driven or self._rest()[0] < INF:
             return INF
         return self._time_of(TWO_PI)
 
@@ -143,30 +147,37 @@ class Pendulum:
         if self.resting:
             self.t = t
             return
-        rest = self._rest_time()
+        rest, theta_r, R = self._rest()
         if t >= rest:
-            theta_r = HALF_PI if self.theta < HALF_PI and self.R <= self.loss else THREE_HALF_PI
-            R = self.R - self._turnings(self.theta, theta_r - 1e-300) * self.loss
             sign = 1.0 if theta_r == HALF_PI else -1.0
             self.q_rest = sign * (R / self.omega - self.c)
             self.resting, self.R, self.theta, self.t = True, 0.0, theta_r, t
             self._log()
             return
-        theta = self._theta_at(t)
-        if theta > TWO_PI:
-            raise SimulationError(f"moving to {t!r} would skip the kick at {self._time_of(TWO_PI)!r}")
-        if self.noise != 0.0 and self.theta < PI <= theta - self.noise:
+        theta, passed = self._theta_at(t)
+        if theta >= TWO_PI:
+            t_wrap = self._time_of(TWO_PI)
+            if t > t_wrap:
+                raise SimulationError(f"moving to {t!r} would skip the kick at {t_wrap!r}")
+            # Rounding may put theta on 2pi a hair early; the kick itself is taken by kick().
+            theta = math.nextafter(TWO_PI, 0.0)
+        if passed:
             self.noise = 0.0
         self.R -= self._turnings(self.theta, theta) * self.loss
         self.theta, self.t = theta, t
+
+    def _to_kick_point(self, t: float) -> None:
+        """Jump to the kick point at time t = _time_of(2pi), through this cycle's turnings."""
+        self.R -= self._turnings(self.theta, TWO_PI) * self.loss
+        self.t, self.theta, self.noise = t, TWO_PI, 0.0
 
     def advance(self, t: float) -> None:
         """Move to time t; an undriven pendulum swings on through its old kick point."""
         while not self.driven and not self.resting:
             wrap = self._time_of(TWO_PI)
-            if wrap > t or self._rest_time() <= t:
+            if wrap > t or self._rest()[0] <= t:
                 break
-            self._move(wrap)
+            self._to_kick_point(wrap)
             self._wrap()
         self._move(t)
 
@@ -182,8 +193,8 @@ class Pendulum:
         t = self.next_kick_time()
         if t == INF:
             raise SimulationError("this pendulum has no kick coming")
-        R = self.R - self._turnings(self.theta, TWO_PI) * self.loss
-        self.t, self.R = t, math.sqrt(R * R + self.h * self.h)
+        self._to_kick_point(t)
+        self.R = math.sqrt(self.R * self.R + self.h * self.h)
         self._wrap()
         return t
 
@@ -261,10 +272,50 @@ class Pendulum:
             raise SimulationError(f"phase_at({t!r}) is before the state's time {self.t!r}")
         if self.resting:
             return self.phase()
-        rest = self._rest_time()
-        if t >= rest:
-            t = rest
-        return TWO_PI * self.cycles + self._theta_at(t)
+        rest = self._rest()[0]
+        return TWO_PI * self.cycles + self._theta_at(min(t, rest))[0]
+
+    def arcs_to(self, t: float) -> list[tuple[float, float, float, float, float, float]]:
+        """The motion from the last event to time t as arcs (t0, t1, centre, q0, v0, omega).
+
+        On [t0, t1) the pendulum is q = centre + (q0 - centre) cos(w s) + (v0/w) sin(w s),
+        s = t - t0.  Boundaries are cut with the same closed forms as the events, so the
+        arcs are the exact motion, not a sampling of it.  Does not change the state.
+        """
+        w = self.omega
+        arcs: list[tuple[float, float, float, float, float, float]] = []
+        if self.resting:
+            if t > self.t:
+                arcs.append((self.t, t, self.q_rest, self.q_rest, 0.0, w))
+            return arcs
+        tc, theta, R, noise = self.t, self.theta, self.R, self.noise
+        while tc < t:
+            b = _next_boundary(theta, noise)
+            if b == PI:
+                tb = tc + (PI - theta) / w
+            elif noise != 0.0 and theta < PI:
+                tb = tc + (PI - theta) / w + (b - (PI + noise)) / w
+            else:
+                tb = tc + (b - theta) / w
+            centre = self.centre_of(theta)
+            arcs.append((tc, min(tb, t), centre, centre + R * math.sin(theta) / w,
+                         R * math.cos(theta), w))
+            if tb >= t:
+                break
+            tc = tb
+            if b == PI:
+                theta, noise = PI + noise, 0.0
+            elif b == TWO_PI:
+                theta = 0.0  # only an undriven pendulum swings through its kick point
+            else:
+                theta = b
+                if R <= self.loss:
+                    sign = 1.0 if b == HALF_PI else -1.0
+                    q = sign * (R / w - self.c)
+                    arcs.append((tc, t, q, q, 0.0, w))
+                    break
+                R -= self.loss
+        return arcs
 
     def centre_of(self, theta: float) -> float:
         return -self.c if (theta < HALF_PI or theta >= THREE_HALF_PI) else self.c
@@ -277,6 +328,16 @@ class Pendulum:
         """Record (t, theta, R, noise due) after every event, for the clock's motion."""
         self.trace = []
         self._log()
+
+
+def _next_boundary(theta: float, noise: float) -> float:
+    if theta < HALF_PI:
+        return HALF_PI
+    if theta < PI and noise != 0.0:
+        return PI
+    if theta < THREE_HALF_PI:
+        return THREE_HALF_PI
+    return TWO_PI
 
 
 def clock_rng(seed: int, index: int) -> np.random.Generator:

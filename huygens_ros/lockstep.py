@@ -1,0 +1,349 @@
+"""The lockstep protocol that lets N clock processes run the exact coupled model.
+
+Each clock owns one pendulum and takes its own events in the order the whole-run core
+uses (:mod:`huygens_ros.wall`).  It may take an event at time e only when no knock it
+has not yet heard can reach it before e.  Every clock publishes a status after each
+batch of work:
+
+    promise  a lower bound (ns, rounded up) on its next kick, given all it has heard:
+             min(next kick, earliest knock queued but not yet applied); NEVER if none
+    kicks    how many impacts it has published
+    seen     how many impacts it has heard from each clock
+
+Clock i trusts clock j's promise only if j has heard every impact that i has heard
+(j.seen >= i.seen) and i has every impact j published (i.seen[j] == j.kicks).  Then
+no unheard knock from j can reach i before promise_j + delay[i][j].  In a snapshot in
+which all statuses agree, the earliest pending event of the whole wall is always safe
+for its clock, so the graph never deadlocks, and with zero delay the clocks simply take
+turns: one message per kick when they alternate.  Ties follow the core's order: kicks
+before knocks, knocks by sender index.  Propagation delays must obey the triangle
+inequality (they are travel times along the wall).
+
+A clock that stops or finishes says so (it will never kick again) and drops out of the
+others' checks; a clock whose process dies is dropped when DDS liveliness says so.
+This module is pure: the node only moves these values to and from messages.
+"""
+
+from __future__ import annotations
+
+import heapq
+import struct
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from huygens_ros.errors import ParameterError
+from huygens_ros.motion import Arc
+from huygens_ros.params import ClockParams
+from huygens_ros.pendulum import INF, Pendulum, clock_rng
+from huygens_ros.wall import arrival_time, stamp_ns
+
+NEVER = -1
+RUNNING, RETIRED, DONE = 0, 1, 2
+NO_END = -1
+_HEAD = 6  # index, promise, kicks, state, end bits, motion count; then seen[N]
+
+
+def float_bits(x: float) -> int:
+    return struct.unpack("<q", struct.pack("<d", x))[0]
+
+
+def bits_float(b: int) -> float:
+    return struct.unpack("<d", struct.pack("<q", b))[0]
+
+
+@dataclass(frozen=True, slots=True)
+class Status:
+    index: int
+    promise: int
+    kicks: int
+    state: int
+    end_bits: int
+    motion: int
+    seen: tuple[int, ...]
+
+    def encode(self) -> list[int]:
+        return [self.index, self.promise, self.kicks, self.state, self.end_bits, self.motion,
+                *self.seen]
+
+    @classmethod
+    def decode(cls, data: Sequence[int], n: int) -> Status:
+        if len(data) != _HEAD + n:
+            raise ValueError(f"lockstep status has {len(data)} numbers, expected {_HEAD + n}")
+        d = [int(x) for x in data]
+        return cls(d[0], d[1], d[2], d[3], d[4], d[5], tuple(d[_HEAD:]))
+
+    @property
+    def end(self) -> float | None:
+        return None if self.end_bits == NO_END else bits_float(self.end_bits)
+
+
+@dataclass(frozen=True, slots=True)
+class Kick:
+    stamp: int  # ns
+    t: float
+    leader: bool  # this clock keeps /clock
+
+
+def check_delays(delay: Sequence[Sequence[float]]) -> None:
+    """Lockstep's promises assume no knock can take a shortcut through a third clock."""
+    n = len(delay)
+    for i in range(n):
+        for j in range(n):
+            for k in range(n):
+                if delay[i][j] > delay[i][k] + delay[k][j] + 1e-15:
+                    raise ParameterError(
+                        "delay", [list(r) for r in delay],
+                        f"a travel time: delay[{i}][{j}] <= delay[{i}][{k}] + delay[{k}][{j}]",
+                    )
+
+
+class ClockProcess:
+    """One clock's side of the protocol: feed it what arrives, ask it what to send."""
+
+    def __init__(
+        self,
+        index: int,
+        n: int,
+        params: ClockParams,
+        *,
+        alpha: Sequence[float],
+        delay: Sequence[float],
+        seed: int = 0,
+        periods: int = 0,
+        reference_period: float = 0.0,
+        motion: bool = True,
+    ) -> None:
+        if not 0 <= index < n:
+            raise ParameterError("index", index, f"0 <= index < {n}")
+        self.i, self.n, self.params = index, n, params
+        self.alpha = [float(a) for a in alpha]  # alpha[j]: j's kick changes my velocity by -a
+        self.delay = [float(d) for d in delay]  # delay[j]: travel time from j to me
+        self.pendulum = Pendulum(params, rng=clock_rng(seed, index))
+        self.periods = int(periods)
+        self.reference_period = float(reference_period)
+        self.pending: list[tuple[float, int, float]] = []
+        self.seen = [0] * n
+        self.status: list[Status | None] = [None] * n
+        self.gone = [False] * n
+        self.state = RUNNING
+        self.end: float | None = None
+        self.motion_count = 0
+        self._arcs: list[Arc] | None = [] if motion else None
+        self._dirty = True
+
+    # -- what arrives ----------------------------------------------------------------------
+    def on_impact(self, sender: int, stamp: int) -> None:
+        if sender == self.i or self.gone[sender]:
+            return
+        self.seen[sender] += 1
+        if self.alpha[sender] != 0.0:
+            heapq.heappush(
+                self.pending,
+                (arrival_time(stamp, self.delay[sender]), sender, -self.alpha[sender]),
+            )
+        self._dirty = True
+
+    def on_status(self, status: Status) -> None:
+        if status.index == self.i or self.gone[status.index]:
+            return
+        self.status[status.index] = status
+        if status.index == 0 and status.end is not None and self.end is None:
+            self.end = status.end
+            self._dirty = True
+
+    def on_lost(self, sender: int) -> None:
+        """A peer's process died: run on without it, as the rig's clock 1 did."""
+        if sender == self.i or self.gone[sender]:
+            return
+        self.gone[sender] = True
+        if sender == 0 and self.end is None and self.periods:
+            self.end = self.periods * self.reference_period
+        self._dirty = True
+
+    # -- readiness -------------------------------------------------------------------------
+    @property
+    def ready(self) -> bool:
+        """All peers have spoken once (or are gone): the run can start."""
+        return all(s is not None or g for j, (s, g) in enumerate(zip(self.status, self.gone))
+                   if j != self.i)
+
+    @property
+    def done(self) -> bool:
+        return self.state == DONE
+
+    @property
+    def leader(self) -> bool:
+        """The lowest-numbered clock still kicking publishes /clock."""
+        if self.state != RUNNING:
+            return False
+        for j in range(self.i):
+            s = self.status[j]
+            if not self.gone[j] and not (s is not None and s.state != RUNNING):
+                return False
+        return True
+
+    # -- safety ----------------------------------------------------------------------------
+    def _bound(self, j: int) -> float:
+        """Earliest time an impact from j that I have not heard could reach me."""
+        if self.gone[j]:
+            return INF
+        s = self.status[j]
+        if s is None or self.seen[j] != s.kicks:
+            return -INF
+        if s.state != RUNNING:
+            return INF
+        seen = s.seen
+        for k in range(self.n):
+            if k != j and seen[k] < self.seen[k]:
+                return -INF
+        return INF if s.promise == NEVER else arrival_time(s.promise, self.delay[j])
+
+    def _safe(self, t: float, kick: bool, sender: int) -> bool:
+        # Every clock counts, coupled to me or not: it can knock one that knocks me.
+        for j in range(self.n):
+            if j != self.i:
+                b = self._bound(j)
+                if b < t or (b == t and not kick and j < sender):
+                    return False
+        return True
+
+    def _promise(self) -> int:
+        if self.state != RUNNING:
+            return NEVER
+        k = self.pendulum.next_kick_time()
+        if self.pending:
+            k = min(k, self.pending[0][0])
+        return NEVER if k == INF else stamp_ns(k)
+
+    # -- the work --------------------------------------------------------------------------
+    def step(self) -> tuple[list[Kick], list[list[Arc]], Status | None]:
+        """Take every event that is safe now.
+
+        Returns the kicks to publish (in order), the motion messages, and a status if
+        anything changed since the last one (None otherwise).
+        """
+        kicks: list[Kick] = []
+        motion: list[list[Arc]] = []
+        p = self.pendulum
+        while self.state != DONE:
+            k = p.next_kick_time() if self.state == RUNNING else INF
+            tau, sender = (self.pending[0][0], self.pending[0][1]) if self.pending else (INF, -1)
+            is_kick = k <= tau
+            t = k if is_kick else tau
+            end = self.end
+            if end is not None and t > end:
+                self._finish(end, motion)
+                break
+            if t == INF or not self._safe(t, is_kick, sender):
+                break
+            if is_kick:
+                self._record(t)
+                p.kick()
+                kicks.append(Kick(stamp_ns(t), t, self.leader))
+                self._after_kick(t)
+                self._flush(motion)
+            else:
+                _, _, dv = heapq.heappop(self.pending)
+                self._record(t)
+                p.impulse(t, dv)
+                if self.state != RUNNING:
+                    self._flush(motion)
+            self._dirty = True
+        status = self.make_status() if self._dirty else None
+        self._dirty = False
+        return kicks, motion, status
+
+    def _after_kick(self, t: float) -> None:
+        self.seen[self.i] += 1
+        n_kicks = self.seen[self.i]
+        stop = self.params.stop_at_period
+        if stop and n_kicks == stop:
+            (self.pendulum.hold if self.params.stop_mode == "hold" else self.pendulum.run_down)()
+            self.state = RETIRED
+            if self.i == 0 and self.periods and n_kicks < self.periods:
+                self.end = self.periods * self.reference_period
+        if self.i == 0 and self.periods and n_kicks == self.periods and self.end is None:
+            self.end = t
+
+    def _record(self, t: float) -> None:
+        if self._arcs is not None:
+            self._arcs.extend(self.pendulum.arcs_to(t))
+
+    def _flush(self, motion: list[list[Arc]]) -> None:
+        if self._arcs:
+            motion.append(self._arcs)
+            self.motion_count += 1
+            self._arcs = []
+
+    def _finish(self, end: float, motion: list[list[Arc]]) -> None:
+        if end > self.pendulum.t:
+            self._record(end)
+        self._flush(motion)
+        self.state = DONE
+        self._dirty = True
+
+    def make_status(self) -> Status:
+        end_bits = NO_END if self.end is None or self.i != 0 else float_bits(self.end)
+        return Status(self.i, self._promise(), self.seen[self.i], self.state, end_bits,
+                      self.motion_count, tuple(self.seen))
+
+    def next_event_time(self) -> float:
+        """Simulated time of the next event this clock will take (for pacing at a rate)."""
+        k = self.pendulum.next_kick_time() if self.state == RUNNING else INF
+        return min(k, self.pending[0][0]) if self.pending else k
+
+
+def run_in_process(
+    clocks: Sequence[ClockParams],
+    alpha: Sequence[Sequence[float]],
+    delay: Sequence[Sequence[float]],
+    *,
+    seed: int = 0,
+    periods: int,
+    order: Sequence[int] | None = None,
+) -> list[list[int]]:
+    """Drive N ClockProcesses by passing their messages around in one process.
+
+    For tests: the message order is scrambled by `order` (which clock gets to step
+    next), yet the impacts must come out identical to the whole-run core's.
+    Returns each clock's impact stamps.
+    """
+    n = len(clocks)
+    check_delays(delay)
+    procs = [
+        ClockProcess(i, n, clocks[i], alpha=alpha[i], delay=[delay[i][j] for j in range(n)],
+                     seed=seed, periods=periods, reference_period=clocks[0].period,
+                     motion=False)
+        for i in range(n)
+    ]
+    stamps: list[list[int]] = [[] for _ in range(n)]
+    inbox: list[list[tuple[str, object]]] = [[] for _ in range(n)]
+    for p in procs:
+        st = p.make_status()
+        for q in procs:
+            q.on_status(st)
+    schedule = [*(order or ()), *range(n)]
+    idle = 0
+    step = 0
+    while not all(p.done for p in procs):
+        i = schedule[step % len(schedule)]
+        step += 1
+        p = procs[i]
+        for kind, value in inbox[i]:
+            p.on_impact(*value) if kind == "impact" else p.on_status(value)  # type: ignore[arg-type]
+        inbox[i].clear()
+        kicks, _, status = p.step()
+        for k in kicks:
+            stamps[i].append(k.stamp)
+            for j in range(n):
+                if j != i:
+                    inbox[j].append(("impact", (i, k.stamp)))
+        if status is not None:
+            for j in range(n):
+                if j != i:
+                    inbox[j].append(("status", status))
+        idle = 0 if (kicks or status) else idle + 1
+        if idle > len(schedule) and not any(inbox):
+            raise RuntimeError("lockstep deadlock")  # a protocol bug, never a user error
+    return stamps
+
