@@ -40,7 +40,7 @@ from huygens_ros.wall import arrival_time, stamp_ns
 NEVER = -1
 RUNNING, RETIRED, DONE = 0, 1, 2
 NO_END = -1
-_HEAD = 6  # index, promise, kicks, state, end bits, motion count; then seen[N]
+_HEAD = 7  # index, promise, kicks, state, end bits, motion count, time; then seen[N]
 
 
 def float_bits(x: float) -> int:
@@ -59,18 +59,19 @@ class Status:
     state: int
     end_bits: int
     motion: int
+    time: int  # ns: where the clock's own simulation stands
     seen: tuple[int, ...]
 
     def encode(self) -> list[int]:
         return [self.index, self.promise, self.kicks, self.state, self.end_bits, self.motion,
-                *self.seen]
+                self.time, *self.seen]
 
     @classmethod
     def decode(cls, data: Sequence[int], n: int) -> Status:
         if len(data) != _HEAD + n:
             raise ValueError(f"lockstep status has {len(data)} numbers, expected {_HEAD + n}")
         d = [int(x) for x in data]
-        return cls(d[0], d[1], d[2], d[3], d[4], d[5], tuple(d[_HEAD:]))
+        return cls(d[0], d[1], d[2], d[3], d[4], d[5], d[6], tuple(d[_HEAD:]))
 
     @property
     def end(self) -> float | None:
@@ -130,6 +131,7 @@ class ClockProcess:
         self.motion_count = 0
         self._arcs: list[Arc] | None = [] if motion else None
         self._dirty = True
+        self.horizon = INF  # flow control / pacing: events later than this wait
 
     # -- what arrives ----------------------------------------------------------------------
     def on_impact(self, sender: int, stamp: int) -> None:
@@ -234,7 +236,7 @@ class ClockProcess:
             if end is not None and t > end:
                 self._finish(end, motion)
                 break
-            if t == INF or not self._safe(t, is_kick, sender):
+            if t == INF or t > self.horizon or not self._safe(t, is_kick, sender):
                 break
             if is_kick:
                 self._record(t)
@@ -285,7 +287,7 @@ class ClockProcess:
     def make_status(self) -> Status:
         end_bits = NO_END if self.end is None or self.i != 0 else float_bits(self.end)
         return Status(self.i, self._promise(), self.seen[self.i], self.state, end_bits,
-                      self.motion_count, tuple(self.seen))
+                      self.motion_count, stamp_ns(self.pendulum.t), tuple(self.seen))
 
     def next_event_time(self) -> float:
         """Simulated time of the next event this clock will take (for pacing at a rate)."""

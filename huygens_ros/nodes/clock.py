@@ -1,2 +1,200 @@
-def main():
-    print("clock")
+"""`ros2 run huygens_ros clock`: one pendulum clock, its escapement knocking on the wall."""
+
+from __future__ import annotations
+
+import math
+import time
+
+from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray, Header, Int64, Int64MultiArray
+
+from huygens_ros import convert, topics
+from huygens_ros.errors import ParameterError
+from huygens_ros.lockstep import DONE, ClockProcess, check_delays
+from huygens_ros.nodes.common import clock_names, index_of, param, require, run_node
+from huygens_ros.params import SOUND_SPEED_ALUMINIUM, ClockParams
+from huygens_ros.pendulum import INF
+
+
+class ClockNode(Node):
+    def __init__(self) -> None:
+        super().__init__("clock")
+        n = int(param(self, "clocks", 2))
+        require("clocks", n, n >= 2, "an integer >= 2")
+        self.names = clock_names(n)
+        self.me = index_of(self.get_name(), n)
+        amplitude = float(param(self, "amplitude", 0.0))
+        self.params = ClockParams(
+            omega=param(self, "omega", 4.48799),
+            mu=param(self, "mu", 2.54e-3),
+            h=param(self, "h", 0.032),
+            initial_phase=param(self, "initial_phase", 0.0),
+            amplitude=amplitude if amplitude > 0.0 else None,
+            noise=param(self, "noise", 0.0),
+            stop_at_period=param(self, "stop_at_period", 0),
+            stop_mode=param(self, "stop_mode", "hold"),
+        )
+        alpha = float(param(self, "alpha", 7e-4))
+        coupling = list(param(self, "coupling", [0.0]))
+        positions = list(param(self, "positions", [0.0]))
+        sound = float(param(self, "sound_speed", SOUND_SPEED_ALUMINIUM))
+        seed = int(param(self, "seed", 0))
+        self.periods = int(param(self, "periods", 0))
+        reference = float(param(self, "reference_period", 0.0))
+        self.rate = float(param(self, "rate", 0.0))
+        self.lead = float(param(self, "flow_lead", 100.0))
+        lease = float(param(self, "peer_lease", 1.0))
+        self.startup_timeout = float(param(self, "startup_timeout", 30.0))
+        with_photogate = bool(param(self, "with_photogate", False))
+        with_analyzer = bool(param(self, "with_analyzer", False))
+
+        require("alpha", alpha, math.isfinite(alpha), "a finite number")
+        require("seed", seed, seed >= 0, "an integer >= 0")
+        require("periods", self.periods, self.periods >= 0, "an integer >= 0 (0 = run on)")
+        require("rate", self.rate, self.rate >= 0.0, ">= 0 (0 = as fast as possible)")
+        require("peer_lease", lease, lease > 0.0, "> 0 s")
+        require("sound_speed", sound, sound > 0.0, "> 0 m/s")
+        if coupling != [0.0]:
+            if len(coupling) != n * n or not all(math.isfinite(a) for a in coupling):
+                raise ParameterError("coupling", coupling, f"{n * n} finite numbers (row-major)")
+            row = coupling[self.me * n : (self.me + 1) * n]
+        else:
+            row = [0.0 if j == self.me else alpha for j in range(n)]
+        if positions == [0.0]:
+            positions = [0.0] * n
+        if len(positions) != n or not all(math.isfinite(x) for x in positions):
+            raise ParameterError("positions", positions, f"{n} finite positions along the wall (m)")
+        delay = [[abs(a - b) / sound for b in positions] for a in positions]
+        check_delays(delay)
+        if self.periods and reference <= 0.0:
+            reference = self.params.period if self.me == 0 else 0.0
+        self.proc = ClockProcess(
+            self.me, n, self.params, alpha=row, delay=delay[self.me], seed=seed,
+            periods=self.periods, reference_period=reference,
+        )
+
+        me = self.names[self.me]
+        data, status = topics.data_qos(), topics.status_qos(lease)
+        self.pub_impact = self.create_publisher(Header, topics.IMPACTS, data)
+        self.pub_status = self.create_publisher(Int64MultiArray, topics.lockstep(me), status)
+        self.pub_motion = self.create_publisher(Float64MultiArray, topics.motion(me), data)
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.clock_qos())
+        # Who must be listening before the first kick, or it would be lost (volatile QoS).
+        a, g = int(with_analyzer), int(with_photogate)
+        self.expected = {
+            self.pub_impact: n - 1 + a, self.pub_status: n - 1 + g + a,
+            self.pub_motion: g + a, self.pub_clock: a,
+        }
+        self.create_subscription(Header, topics.IMPACTS, self.on_impact, data)
+        for j, name in enumerate(self.names):
+            if j == self.me:
+                continue
+            self.create_subscription(
+                Int64MultiArray, topics.lockstep(name), self._status_cb(), status,
+                event_callbacks=SubscriptionEventCallbacks(liveliness=self._liveliness_cb(j)),
+            )
+        self.ack = -INF if with_analyzer else INF
+        if with_analyzer:
+            self.create_subscription(Int64, topics.ACK, self.on_ack, data)
+        self.kicks_sent = 0
+        self.motion_sent = 0
+
+    # -- callbacks: only hand values to the protocol ----------------------------------------
+    def on_impact(self, msg: Header) -> None:
+        name, stamp = convert.header_from(msg)
+        if name in self.names:
+            self.proc.on_impact(self.names.index(name), stamp)
+
+    def _status_cb(self):  # noqa: ANN202
+        n = len(self.names)
+
+        def cb(msg: Int64MultiArray) -> None:
+            self.proc.on_status(convert.status_from(msg, n))
+
+        return cb
+
+    def _liveliness_cb(self, j: int):  # noqa: ANN202
+        def cb(info) -> None:  # noqa: ANN001
+            s = self.proc.status[j]
+            if info.alive_count == 0 and s is not None and s.state != DONE:
+                if not self.proc.gone[j]:
+                    self.get_logger().warning(
+                        f"lost {self.names[j]} at t = {self.proc.pendulum.t:.3f} s: running on")
+                self.proc.on_lost(j)
+
+        return cb
+
+    def on_ack(self, msg: Int64) -> None:
+        self.ack = msg.data / 1e9
+
+    # -- the work ---------------------------------------------------------------------------
+    def listeners_ready(self) -> bool:
+        return all(p.get_subscription_count() >= k for p, k in self.expected.items())
+
+    def horizon(self, wall_start: float) -> float:
+        h = self.ack + self.lead
+        if self.rate > 0.0:
+            h = min(h, (time.monotonic() - wall_start) * self.rate)
+        return h
+
+    def work(self, horizon: float) -> None:
+        self.proc.horizon = horizon
+        kicks, motion, status = self.proc.step()
+        me = self.names[self.me]
+        for k in kicks:
+            self.pub_impact.publish(convert.impact_msg(k.stamp, me))
+            if k.leader:
+                self.pub_clock.publish(convert.clock_msg(k.stamp))
+        for arcs in motion:
+            self.pub_motion.publish(convert.motion_msg(arcs))
+        if status is not None:
+            self.pub_status.publish(convert.status_msg(status))
+        self.kicks_sent += len(kicks)
+        self.motion_sent += len(motion)
+
+    def on_shutdown(self) -> None:
+        # Let reliable subscribers take the last messages before the writers go away.
+        for pub in (self.pub_impact, self.pub_status, self.pub_motion, self.pub_clock):
+            try:
+                pub.wait_for_all_acked(timeout=Duration(seconds=2))
+            except Exception:  # noqa: BLE001  (context already shut down by Ctrl-C)
+                return
+
+
+def loop(node: ClockNode, executor) -> int:  # noqa: ANN001
+    deadline = time.monotonic() + node.startup_timeout
+    log = node.get_logger()
+    while not node.listeners_ready():
+        executor.spin_once(timeout_sec=0.01)
+        if time.monotonic() > deadline:
+            log.error("listeners did not appear: " + ", ".join(
+                f"{p.topic_name} has {p.get_subscription_count()}/{k}"
+                for p, k in node.expected.items() if p.get_subscription_count() < k))
+            return 3
+    node.pub_status.publish(convert.status_msg(node.proc.make_status()))
+    while not node.proc.ready:
+        executor.spin_once(timeout_sec=0.01)
+        if time.monotonic() > deadline:
+            missing = [node.names[j] for j, s in enumerate(node.proc.status)
+                       if s is None and j != node.me]
+            log.error(f"peers never spoke: {', '.join(missing)}")
+            return 3
+    wall_start = time.monotonic()
+    log.info(f"{node.names[node.me]} running: omega = {node.params.omega:.6g} rad/s")
+    while not node.proc.done:
+        node.work(node.horizon(wall_start))
+        if node.proc.done:
+            break
+        executor.spin_once(timeout_sec=0.05 if node.rate == 0.0 else 0.002)
+    return 0
+
+
+def main() -> None:
+    run_node(ClockNode, loop)
+
+
+if __name__ == "__main__":
+    main()

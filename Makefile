@@ -1,0 +1,36 @@
+# Two commands for a fresh clone: `make demo` and `make test`. Everything lands in .venv.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: install demo test lint bench clean
+
+install: $(STAMP)
+
+$(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml $(shell find huygens_ros scripts config -type f -not -name "*.pyc" -not -name "*.so")
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -r requirements-dev.txt
+	$(BIN)/python -m pip install --quiet --no-deps --force-reinstall .
+	touch $(STAMP)
+
+# The paper's slow-detuning case: 3000 periods (70 simulated minutes), recorded and drawn.
+demo: install
+	rm -rf runs/demo
+	$(BIN)/huygens-rig run --config config/paper_fig4_eps1.5e-4.yaml --periods 3000 \
+		--record runs/demo/bag
+	$(BIN)/huygens-rig report runs/demo/bag --out runs/demo
+
+test: install
+	$(BIN)/python -m pytest -q test
+
+lint: install
+	$(BIN)/ruff check huygens_ros test
+
+bench: install
+	$(BIN)/huygens-rig bench core
+	$(BIN)/huygens-rig bench graph
+
+clean:
+	rm -rf $(VENV) build *.egg-info runs

@@ -1,0 +1,266 @@
+"""`ros2 run huygens_ros analyzer`: periods, delay, locking, theory, and the bag.
+
+It listens to every topic of the graph with raw subscriptions: the bytes go to the bag
+untouched (so a bag holds exactly what was on the wire) and only the stamps the analysis
+needs are read from them.  Its own outputs are recorded as it publishes them.  Log
+times are simulated time, so a bag replays the run, not the machine's timing.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import (
+    Bool,
+    Float64,
+    Float64MultiArray,
+    Header,
+    Int64,
+    Int64MultiArray,
+    String,
+)
+
+from huygens_ros import __version__, convert, topics
+from huygens_ros.analysis import Analyzer
+from huygens_ros.lockstep import DONE, RETIRED, RUNNING, Status
+from huygens_ros.nodes.common import clock_names, param, require, run_node
+
+TYPES = {
+    "std_msgs/msg/Header": Header, "std_msgs/msg/Int64MultiArray": Int64MultiArray,
+    "std_msgs/msg/Float64MultiArray": Float64MultiArray, "std_msgs/msg/Float64": Float64,
+    "std_msgs/msg/Bool": Bool, "std_msgs/msg/String": String, "std_msgs/msg/Int64": Int64,
+    "rosgraph_msgs/msg/Clock": Clock,
+}
+
+
+class AnalyzerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("analyzer")
+        n = int(param(self, "clocks", 2))
+        require("clocks", n, n >= 2, "an integer >= 2")
+        self.names = clock_names(n)
+        self.window = int(param(self, "window", 1000))
+        require("window", self.window, 1 <= self.window <= 100000, "an integer in 1..100000")
+        self.record = str(param(self, "record", ""))
+        self.summary_path = str(param(self, "summary_file", ""))
+        self.with_photogate = bool(param(self, "with_photogate", True))
+        lease = float(param(self, "peer_lease", 1.0))
+        self.lead = float(param(self, "flow_lead", 100.0))
+        self.run_info = str(param(self, "run_info", "{}"))
+        predictions = json.loads(str(param(self, "predictions", "{}")))
+        self.analysis = Analyzer(self.names, window=self.window, predictions=predictions)
+        self.bag = None
+        self.counts: dict[str, int] = {}
+        self.types = topics.graph_topics(self.names)
+        if self.record:
+            self._open_bag(lease)
+
+        data, status = topics.data_qos(), topics.status_qos(lease)
+        self.pubs = {
+            topics.DELAY: self.create_publisher(Float64, topics.DELAY, data),
+            topics.LOCKED: self.create_publisher(Bool, topics.LOCKED, topics.latched_qos()),
+            topics.SUMMARY: self.create_publisher(String, topics.SUMMARY, topics.latched_qos()),
+            topics.ACK: self.create_publisher(Int64, topics.ACK, data),
+        }
+        for name in self.names:
+            self.pubs[topics.period(name)] = self.create_publisher(
+                Float64, topics.period(name), data)
+        self.status: list[Status | None] = [None] * n
+        self.lost = [False] * n
+        self.impacts = [0] * n
+        self.motion = [0] * n
+        self.motion_t = [0.0] * n
+        self.crossings = 0
+        self.gate: list[int] | None = None
+        self.clock_ns = 0
+
+        self.create_subscription(Header, topics.IMPACTS, self.on_impact, data, raw=True)
+        self.create_subscription(Header, topics.CROSSINGS, self.on_crossing, data, raw=True)
+        self.create_subscription(Clock, topics.CLOCK, self.on_clock, topics.clock_qos(), raw=True)
+        self.create_subscription(Int64MultiArray, topics.PHOTOGATE_STATUS, self.on_gate, status,
+                                 raw=True)
+        for k, name in enumerate(self.names):
+            self.create_subscription(Int64MultiArray, topics.lockstep(name), self._status_cb(k),
+                                     status, raw=True, event_callbacks=SubscriptionEventCallbacks(
+                                         liveliness=self._lost_cb(k)))
+            self.create_subscription(Float64MultiArray, topics.motion(name), self._motion_cb(k),
+                                     data, raw=True)
+        self.acked = -math.inf
+        self.started = time.monotonic()
+        self._next_progress = self.started + 2.0
+
+    # -- recording --------------------------------------------------------------------------
+    def _open_bag(self, lease: float) -> None:
+        from huygens_ros.bag.writer import BagWriter
+
+        info = json.loads(self.run_info)
+        info.setdefault("package_version", __version__)
+        self.bag = BagWriter(Path(self.record), metadata=info)
+        for topic, msgtype in self.types.items():
+            self.bag.add_topic(topic, msgtype, qos=topics.qos_record(topic, lease))
+
+    def _write(self, topic: str, t_ns: int, raw: bytes) -> None:
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        if self.bag is not None:
+            self.bag.write(topic, t_ns, raw)
+
+    def _publish(self, topic: str, msg: object, t_ns: int) -> None:
+        self.pubs[topic].publish(msg)
+        self._write(topic, t_ns, serialize_message(msg))
+
+    # -- inputs -----------------------------------------------------------------------------
+    def on_impact(self, raw: bytes) -> None:
+        name, stamp = convert.parse_header_cdr(raw)
+        self._write(topics.IMPACTS, stamp, raw)
+        if name in self.names:
+            self.impacts[self.names.index(name)] += 1
+            self.analysis.add_impact(name, stamp / 1e9)
+
+    def on_crossing(self, raw: bytes) -> None:
+        name, stamp = convert.parse_header_cdr(raw)
+        self._write(topics.CROSSINGS, stamp, raw)
+        self.crossings += 1
+        for out in self.analysis.add_crossing(name, stamp / 1e9):
+            t_ns = convert.ns_round(out.t)
+            if out.kind == "period":
+                self._publish(topics.period(out.clock), convert.float_msg(out.value), t_ns)
+            elif out.kind == "delay":
+                self._publish(topics.DELAY, convert.float_msg(out.value), t_ns)
+            elif out.kind == "locked":
+                self._publish(topics.LOCKED, convert.bool_msg(out.value), t_ns)
+
+    def on_clock(self, raw: bytes) -> None:
+        msg = _deserialize(raw, Clock)
+        self.clock_ns = convert.ns_of(msg.clock)
+        self._write(topics.CLOCK, self.clock_ns, raw)
+
+    def on_gate(self, raw: bytes) -> None:
+        msg = _deserialize(raw, Int64MultiArray)
+        self.gate = list(msg.data)
+        self._write(topics.PHOTOGATE_STATUS, int(self.gate[2]), raw)
+
+    def _status_cb(self, k: int):  # noqa: ANN202
+        n = len(self.names)
+
+        def cb(raw: bytes) -> None:
+            s = convert.status_from(_deserialize(raw, Int64MultiArray), n)
+            before = self.status[k]
+            self.status[k] = s
+            self._write(topics.lockstep(self.names[k]), s.time, raw)
+            if s.state == RETIRED and (before is None or before.state == RUNNING):
+                self.analysis.clock_stopped(self.names[k], s.time / 1e9, how="stopped")
+
+        return cb
+
+    def _lost_cb(self, k: int):  # noqa: ANN202
+        def cb(info) -> None:  # noqa: ANN001
+            s = self.status[k]
+            if info.alive_count == 0 and not self.lost[k] and (s is None or s.state != DONE):
+                self.lost[k] = True
+                self.get_logger().warning(f"lost {self.names[k]} at t = {self.motion_t[k]:.3f} s")
+                self.analysis.clock_stopped(self.names[k], self.motion_t[k], how="lost")
+
+        return cb
+
+    def _motion_cb(self, k: int):  # noqa: ANN202
+        def cb(raw: bytes) -> None:
+            msg = _deserialize(raw, Float64MultiArray)
+            self.motion[k] += 1
+            if msg.data:
+                self.motion_t[k] = msg.data[-5]  # t1 of the last arc
+            self._write(topics.motion(self.names[k]), convert.ns_ceil(self.motion_t[k]), raw)
+
+        return cb
+
+    # -- flow control, progress, the end ---------------------------------------------------
+    def watermark(self) -> float:
+        live = [self.motion_t[k] for k, s in enumerate(self.status)
+                if not self.lost[k] and (s is None or s.state == RUNNING)]
+        mark = min(live) if live else max(self.motion_t)
+        if self.with_photogate and self.gate is not None:
+            mark = min(mark, self.gate[2] / 1e9)
+        elif self.with_photogate:
+            mark = 0.0
+        return mark
+
+    def tick(self) -> None:
+        mark = self.watermark()
+        if mark >= self.acked + self.lead / 4:
+            self.acked = mark
+            self._publish(topics.ACK, convert.int_msg(convert.ns_ceil(mark)), convert.ns_ceil(mark))
+        now = time.monotonic()
+        if now >= self._next_progress:
+            self._next_progress = now + 2.0
+            self.get_logger().info(self.progress(now))
+
+    def progress(self, now: float) -> str:
+        sim = max(self.motion_t)
+        kicks = self.impacts[0]
+        ratio = sim / max(now - self.started, 1e-9)
+        d = self.analysis.last_delay
+        delay = "n/a" if d is None else f"{d:+.3f}"
+        return f"period {kicks}  t = {sim:.0f} s  sim/real = {ratio:.0f}x  delay = {delay} periods"
+
+    def finished(self) -> bool:
+        for k, s in enumerate(self.status):
+            if self.lost[k]:
+                continue
+            if s is None or s.state != DONE:
+                return False
+            if self.impacts[k] < s.kicks or self.motion[k] < s.motion:
+                return False
+        if self.with_photogate:
+            return self.gate is not None and self.gate[0] == 2 and self.crossings >= self.gate[1]
+        return True
+
+    def finish(self) -> dict:
+        summary = self.analysis.summary()
+        summary["run"] = json.loads(self.run_info)
+        summary["messages"] = dict(sorted(self.counts.items()))
+        text = json.dumps(summary, sort_keys=False)
+        end_ns = convert.ns_ceil(max(self.motion_t))
+        self._publish(topics.SUMMARY, convert.string_msg(text), end_ns)
+        return summary
+
+    def on_shutdown(self) -> None:
+        if self.bag is not None:
+            self.bag.close()
+            self.bag = None
+
+
+def _deserialize(raw: bytes, cls: type):  # noqa: ANN202
+    return deserialize_message(raw, cls)
+
+
+def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
+    while not node.finished():
+        executor.spin_once(timeout_sec=0.05)
+        node.tick()
+    summary = node.finish()
+    text = json.dumps(summary, indent=2)
+    print(text, flush=True)
+    if node.summary_path:
+        path = Path(node.summary_path)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(text + "\n")
+        tmp.replace(path)
+    if node.record:
+        (Path(node.record) / "summary.json").write_text(text + "\n")
+    node.pubs[topics.SUMMARY].wait_for_all_acked(timeout=Duration(seconds=1))
+    return 0
+
+
+def main() -> None:
+    run_node(AnalyzerNode, loop)
+
+
+if __name__ == "__main__":
+    main()

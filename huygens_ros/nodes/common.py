@@ -1,0 +1,80 @@
+"""What every huygens_ros node shares: parameter checks, the spin loop, clean exit."""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from huygens_ros.errors import HuygensError, ParameterError
+from huygens_ros.ros_env import ros_defaults
+
+
+def clock_names(n: int) -> list[str]:
+    return [f"clock_{k + 1}" for k in range(n)]
+
+
+def index_of(name: str, n: int) -> int:
+    """clock_3 -> 2; the node name says which pendulum this process is."""
+    prefix, _, num = name.rpartition("_")
+    if prefix != "clock" or not num.isdigit() or not 1 <= int(num) <= n:
+        raise ParameterError("node name", name, f"clock_1 .. clock_{n}")
+    return int(num) - 1
+
+
+def param(node: Node, name: str, default: object) -> object:
+    """Declare a typed parameter and return its value."""
+    return node.declare_parameter(name, default).value
+
+
+def require(name: str, value: float, ok: bool, valid: str) -> None:
+    if not ok or (isinstance(value, float) and math.isnan(value)):
+        raise ParameterError(name, value, valid)
+
+
+def make_executor() -> SingleThreadedExecutor:
+    """The events executor halves DDS latency here; its spin() ran nothing in this wheel,
+    so every node drives it with spin_once() in its own loop."""
+    try:
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()  # type: ignore[return-value]
+    except Exception:  # noqa: BLE001  (older rclpy: no experimental executor)
+        return SingleThreadedExecutor()
+
+
+def run_node(factory: Callable[[], Node], loop: Callable[[Node, object], int]) -> None:
+    """`ros2 run` entry: build the node, run its loop, exit with its code; Ctrl-C is clean.
+
+    Errors a user can cause (bad parameters) end the process with one line and code 2.
+    """
+    ros_defaults()
+    rclpy.init(args=sys.argv)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        executor = make_executor()
+        executor.add_node(node)
+        code = loop(node, executor)
+    except HuygensError as e:
+        print(f"[{node.get_name() if node else 'huygens_ros'}] error: {e}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    finally:
+        if node is not None:
+            shutdown = getattr(node, "on_shutdown", None)
+            if shutdown is not None:
+                try:
+                    shutdown()
+                except Exception as e:  # noqa: BLE001  (shutdown must finish; say what broke)
+                    print(f"[{node.get_name()}] error while shutting down: {e}", file=sys.stderr)
+                    code = code or 1
+            node.destroy_node()
+        rclpy.try_shutdown()
+    sys.exit(code)

@@ -1,0 +1,153 @@
+"""`ros2 run huygens_ros photogate`: the LED gates and the acquisition board.
+
+Each clock's exact motion arrives as arcs; the gate at q = `gate` sees the pendulum pass
+moving towards +q once per period, and the board stamps that moment with its own timing
+error (normal, std `timing_uncertainty` s, seeded; the rig's PC was uncertain in the
+millisecond range), rounded to the board's `resolution` if one is given.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray, Header, Int64MultiArray
+
+from huygens_ros import convert, topics
+from huygens_ros.lockstep import DONE, RUNNING, Status
+from huygens_ros.motion import rising_crossings
+from huygens_ros.nodes.common import clock_names, param, require, run_node
+
+RUNNING_GATE, DONE_GATE = 0, 2
+
+
+class PhotogateNode(Node):
+    def __init__(self) -> None:
+        super().__init__("photogate")
+        n = int(param(self, "clocks", 2))
+        require("clocks", n, n >= 2, "an integer >= 2")
+        self.gate = float(param(self, "gate", 0.0))
+        self.sigma = float(param(self, "timing_uncertainty", 1e-3))
+        self.resolution = float(param(self, "resolution", 0.0))
+        seed = int(param(self, "seed", 0))
+        lease = float(param(self, "peer_lease", 1.0))
+        self.with_analyzer = bool(param(self, "with_analyzer", False))
+        self.startup_timeout = float(param(self, "startup_timeout", 30.0))
+        require("gate", self.gate, math.isfinite(self.gate), "a finite position (normalised q)")
+        require("timing_uncertainty", self.sigma, self.sigma >= 0.0, ">= 0 s (0 = exact times)")
+        require("resolution", self.resolution, self.resolution >= 0.0, ">= 0 s (0 = none)")
+        require("seed", seed, seed >= 0, "an integer >= 0")
+        self.names = clock_names(n)
+        # One stream per gate, so a clock's timestamps never depend on the other's traffic.
+        self.rngs = [np.random.default_rng([seed, k, 0x6A7E]) for k in range(n)]
+        self.motion_in = [0] * n
+        self.last_t = [0.0] * n
+        self.status: list[Status | None] = [None] * n
+        self.lost = [False] * n
+        self.crossings = 0
+        self.pub = self.create_publisher(Header, topics.CROSSINGS, topics.data_qos())
+        self.pub_status = self.create_publisher(
+            Int64MultiArray, topics.PHOTOGATE_STATUS, topics.status_qos(lease))
+        self._queue: list[Header] = []
+        for k, name in enumerate(self.names):
+            self.create_subscription(Float64MultiArray, topics.motion(name), self._motion_cb(k),
+                                     topics.data_qos())
+            self.create_subscription(
+                Int64MultiArray, topics.lockstep(name), self._status_cb(k),
+                topics.status_qos(lease),
+                event_callbacks=SubscriptionEventCallbacks(liveliness=self._lost_cb(k)))
+        self.done = False
+        self._next_report = 0.0
+
+    def _motion_cb(self, k: int):  # noqa: ANN202
+        def cb(msg: Float64MultiArray) -> None:
+            arcs = convert.motion_from(msg)
+            self.motion_in[k] += 1
+            for t in rising_crossings(arcs, self.gate):
+                self._emit(k, t)
+            if arcs:
+                self.last_t[k] = arcs[-1][1]
+
+        return cb
+
+    def _emit(self, k: int, t: float) -> None:
+        if self.sigma > 0.0:
+            t += self.sigma * float(self.rngs[k].standard_normal())
+        if self.resolution > 0.0:
+            t = math.floor(t / self.resolution) * self.resolution
+        self._queue.append(convert.crossing_msg(max(0, convert.ns_round(t)), self.names[k]))
+
+    def _status_cb(self, k: int):  # noqa: ANN202
+        n = len(self.names)
+
+        def cb(msg: Int64MultiArray) -> None:
+            self.status[k] = convert.status_from(msg, n)
+
+        return cb
+
+    def _lost_cb(self, k: int):  # noqa: ANN202
+        def cb(info) -> None:  # noqa: ANN001
+            s = self.status[k]
+            if info.alive_count == 0 and (s is None or s.state != DONE):
+                self.lost[k] = True
+
+        return cb
+
+    def flush(self) -> None:
+        if self._queue and (not self.with_analyzer or self.pub.get_subscription_count() > 0):
+            for msg in self._queue:
+                self.pub.publish(msg)
+            self.crossings += len(self._queue)
+            self._queue.clear()
+
+    def finished(self) -> bool:
+        """Every clock has finished (or died) and all its motion has been seen."""
+        for k, s in enumerate(self.status):
+            if self.lost[k]:
+                continue
+            if s is None or s.state != DONE or self.motion_in[k] < s.motion:
+                return False
+        return not self._queue
+
+    def report(self, final: bool = False) -> None:
+        """Progress for the analyzer's flow control: sim time fully processed, crossings."""
+        live = [self.last_t[k] for k, s in enumerate(self.status)
+                if not self.lost[k] and (s is None or s.state == RUNNING)]
+        mark = min(live) if live else max(self.last_t)
+        self.pub_status.publish(Int64MultiArray(data=[
+            DONE_GATE if final else RUNNING_GATE, self.crossings, convert.ns_ceil(mark)]))
+
+
+def loop(node: PhotogateNode, executor) -> int:  # noqa: ANN001
+    while not node.finished():
+        executor.spin_once(timeout_sec=0.05)
+        node.flush()
+        now = time.monotonic()
+        if now >= node._next_report:
+            node.report()
+            node._next_report = now + 0.05
+    node.flush()
+    node.report(final=True)
+    try:
+        node.pub.wait_for_all_acked(timeout=_two_seconds())
+        node.pub_status.wait_for_all_acked(timeout=_two_seconds())
+    except Exception:  # noqa: BLE001  (shut down by a signal meanwhile)
+        pass
+    return 0
+
+
+def _two_seconds():  # noqa: ANN202
+    from rclpy.duration import Duration
+
+    return Duration(seconds=2)
+
+
+def main() -> None:
+    run_node(PhotogateNode, loop)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,95 @@
+"""Starting nodes the way `ros2 run` does, and stopping every one of them cleanly."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from huygens_ros.errors import HuygensError
+
+PACKAGE = "huygens_ros"
+
+
+def executable(exe: str) -> list[str]:
+    """The command `ros2 run huygens_ros <exe>` would run.
+
+    With a ROS 2 install the real `ros2 run` is used.  Without one, the same lookup:
+    the package's prefix from the ament index, then <prefix>/lib/huygens_ros/<exe>.
+    """
+    if shutil.which("ros2"):
+        return ["ros2", "run", PACKAGE, exe]
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        prefix = get_package_prefix(PACKAGE)
+    except PackageNotFoundError:
+        raise HuygensError(
+            f"package '{PACKAGE}' is not in the ament index (AMENT_PREFIX_PATH): "
+            "install it with `make install`") from None
+    path = Path(prefix) / "lib" / PACKAGE / exe
+    if not os.access(path, os.X_OK):
+        raise HuygensError(f"no executable '{exe}' in {path.parent}")
+    return [str(path)]
+
+
+@dataclass
+class Node:
+    name: str
+    proc: subprocess.Popen
+    started: float = field(default_factory=time.monotonic)
+
+    @property
+    def code(self) -> int | None:
+        return self.proc.poll()
+
+
+class Processes:
+    """Children in their own sessions: Ctrl-C reaches them only through us, once."""
+
+    def __init__(self, env: dict[str, str]) -> None:
+        # The interpreter's bin/ first, so scripts' `#!/usr/bin/env python3` is this venv's.
+        path = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
+        self.env = {**env, "PATH": path, "PYTHONUNBUFFERED": "1"}
+        self.nodes: list[Node] = []
+
+    def start(self, exe: str, name: str, params_file: Path, *extra: str) -> Node:
+        cmd = [*executable(exe), "--ros-args", "-r", f"__node:={name}",
+               "--params-file", str(params_file), *extra]
+        proc = subprocess.Popen(cmd, env=self.env, start_new_session=True,
+                                stdin=subprocess.DEVNULL)
+        node = Node(name, proc)
+        self.nodes.append(node)
+        return node
+
+    def signal_all(self, sig: int) -> None:
+        for n in self.nodes:
+            if n.proc.poll() is None:
+                try:
+                    os.killpg(n.proc.pid, sig)
+                except ProcessLookupError:
+                    pass
+
+    def stop(self, *, grace: float = 10.0) -> None:
+        """SIGINT (as Ctrl-C would), then SIGTERM, then SIGKILL: nothing is left behind."""
+        for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            if all(n.proc.poll() is not None for n in self.nodes):
+                return
+            self.signal_all(sig)
+            deadline = time.monotonic() + wait
+            while time.monotonic() < deadline and any(n.proc.poll() is None for n in self.nodes):
+                time.sleep(0.05)
+
+    def failures(self) -> list[str]:
+        out = []
+        for n in self.nodes:
+            code = n.proc.poll()
+            if code not in (0, None):
+                how = f"signal {-code}" if code < 0 else f"exit code {code}"
+                out.append(f"{n.name} ({how})")
+        return out
