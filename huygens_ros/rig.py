@@ -12,8 +12,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from huygens_ros import __version__, config
+from huygens_ros import __version__, config, theory
 from huygens_ros.errors import HuygensError
+from huygens_ros.params import ClockParams
 from huygens_ros.processes import Processes
 from huygens_ros.ros_env import DomainLease, ros_defaults
 
@@ -126,16 +127,25 @@ def _typed(values: dict[str, object], known: dict[str, type]) -> dict[str, objec
             for k, v in values.items()}
 
 
-def predictions(c1: object, c2: object, values: dict[str, object]) -> dict[str, float]:
-    """Theory for the first pair, for the analyzer to compare with what it measures."""
-    try:
-        from huygens_ros import theory
-    except ImportError:
-        return {}
-    omega = 0.5 * (c1.omega + c2.omega)  # type: ignore[attr-defined]
-    eps = 0.5 * (c1.omega - c2.omega)  # type: ignore[attr-defined]
+def predictions(c1: ClockParams, c2: ClockParams, values: dict[str, object]) -> dict[str, float]:
+    """Theory for the first pair, for the analyzer to set beside what it measures.
+
+    Delays are (Phi_1 - Phi_2) / 2pi = -phi / 2pi, taken in (-1, 0].
+    """
+    omega = 0.5 * (c1.omega + c2.omega)
+    eps = 0.5 * (c1.omega - c2.omega)
     alpha = float(values.get("alpha", 7e-4))  # type: ignore[arg-type]
-    return theory.delay_predictions(omega=omega, eps=eps, alpha=alpha, mu=c1.mu, h=c1.h)  # type: ignore[attr-defined]
+    out: dict[str, float] = {}
+    phi_paper = theory.fixed_points(eps, alpha, c1.mu, c1.h)[0]
+    if phi_paper is not None:
+        out["locked_delay_paper"] = -phi_paper / (2.0 * math.pi)
+    try:
+        phi_exact = theory.locked_phase_exact(eps, alpha, c1.mu, c1.h, omega)
+    except HuygensError:
+        phi_exact = None
+    if phi_exact is not None:
+        out["locked_delay_exact"] = -phi_exact / (2.0 * math.pi)
+    return out
 
 
 def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: list[str],

@@ -91,7 +91,7 @@ _FOREVER = {"sec": 9223372036, "nsec": 854775807}
 def qos_record(topic: str, lease: float) -> list[dict]:
     """The QoS a topic is offered with, as rosbag2 stores it (metadata v9, string enums)."""
     status = topic.endswith("/lockstep") or topic == PHOTOGATE_STATUS
-    latched = topic in (LOCKED, SUMMARY)
+    latched = topic in (LOCKED, SUMMARY, ACK)
     lease_d = {"sec": int(lease), "nsec": int(round((lease % 1) * 1e9))}
     return [{
         "history": "keep_last",

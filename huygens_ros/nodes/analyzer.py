@@ -68,7 +68,7 @@ class AnalyzerNode(Node):
             topics.DELAY: self.create_publisher(Float64, topics.DELAY, data),
             topics.LOCKED: self.create_publisher(Bool, topics.LOCKED, topics.latched_qos()),
             topics.SUMMARY: self.create_publisher(String, topics.SUMMARY, topics.latched_qos()),
-            topics.ACK: self.create_publisher(Int64, topics.ACK, data),
+            topics.ACK: self.create_publisher(Int64, topics.ACK, topics.latched_qos()),
         }
         for name in self.names:
             self.pubs[topics.period(name)] = self.create_publisher(

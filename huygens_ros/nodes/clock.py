@@ -98,7 +98,7 @@ class ClockNode(Node):
             )
         self.ack = -INF if with_analyzer else INF
         if with_analyzer:
-            self.create_subscription(Int64, topics.ACK, self.on_ack, data)
+            self.create_subscription(Int64, topics.ACK, self.on_ack, topics.latched_qos())
         self.kicks_sent = 0
         self.motion_sent = 0
 

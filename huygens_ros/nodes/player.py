@@ -1,0 +1,139 @@
+"""`ros2 run huygens_ros player`: a bag back onto the graph, like `ros2 bag play`.
+
+Every topic is republished with the QoS it was recorded with, in log-time order, at a
+rate factor of simulated time (0 = as fast as possible), from a start offset, with an
+optional topic filter and looping.  The recorded /clock keeps use_sim_time nodes in step.
+With an analyzer listening, the player honours its flow control, so nothing is dropped
+however fast it plays.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time
+
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from std_msgs.msg import Int64
+
+from huygens_ros import topics
+from huygens_ros.bag.reader import open_bag
+from huygens_ros.nodes.common import param, require, run_node
+from huygens_ros.pendulum import INF
+
+_POLICIES = {
+    "history": (HistoryPolicy, {"keep_last": "KEEP_LAST", "keep_all": "KEEP_ALL"}),
+    "reliability": (ReliabilityPolicy, {"reliable": "RELIABLE", "best_effort": "BEST_EFFORT"}),
+    "durability": (DurabilityPolicy, {"volatile": "VOLATILE",
+                                      "transient_local": "TRANSIENT_LOCAL"}),
+    "liveliness": (LivelinessPolicy, {"automatic": "AUTOMATIC",
+                                      "manual_by_topic": "MANUAL_BY_TOPIC"}),
+}
+
+
+def qos_of(recorded: list[dict]) -> QoSProfile:
+    """The recorded offered QoS (rosbag2 metadata form) as a publisher profile."""
+    if not recorded:
+        return topics.data_qos()
+    r = recorded[0]
+    kw: dict[str, object] = {"depth": max(1, int(r.get("depth", 0)) or topics.DEPTH)}
+    for key, (enum, names) in _POLICIES.items():
+        value = r.get(key)
+        if isinstance(value, str) and value in names:
+            kw[key] = getattr(enum, names[value])
+        elif isinstance(value, int):
+            kw[key] = enum(value)
+    lease = r.get("liveliness_lease_duration")
+    if isinstance(lease, dict) and lease.get("sec", 0) < 2**31:
+        kw["liveliness_lease_duration"] = Duration(seconds=lease["sec"],
+                                                   nanoseconds=lease.get("nsec", 0))
+    return QoSProfile(**kw)  # type: ignore[arg-type]
+
+
+def msg_class(msgtype: str) -> type:
+    pkg, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+class PlayerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("player")
+        self.bag = open_bag(str(param(self, "bag", "")))
+        self.rate = float(param(self, "rate", 0.0))
+        offset = float(param(self, "start_offset", 0.0))
+        wanted = [t for t in param(self, "topics", [""]) if t]
+        self.loop = bool(param(self, "loop", False))
+        self.with_analyzer = bool(param(self, "with_analyzer", False))
+        self.lead = float(param(self, "flow_lead", 100.0))
+        self.startup_timeout = float(param(self, "startup_timeout", 30.0))
+        require("rate", self.rate, self.rate >= 0.0 and math.isfinite(self.rate),
+                ">= 0 (0 = as fast as possible)")
+        require("start_offset", offset, offset >= 0.0, ">= 0 s")
+        unknown = [t for t in wanted if t not in self.bag.topics]
+        require("topics", unknown, not unknown, f"topics of the bag ({', '.join(self.bag.topics)})")
+        names = wanted or list(self.bag.topics)
+        if self.with_analyzer:
+            # The analyzer makes its own outputs again; replaying them would double them.
+            names = [t for t in names if not t.startswith("/analyzer/")]
+        self.names = names
+        self.start_ns = (self.bag.start_ns or 0) + int(offset * 1e9)
+        self.pubs = {
+            t: self.create_publisher(msg_class(self.bag.topics[t].msgtype), t,
+                                     qos_of(self.bag.topics[t].qos))
+            for t in names
+        }
+        self.ack = -INF if self.with_analyzer else INF
+        if self.with_analyzer:
+            self.create_subscription(Int64, topics.ACK, self.on_ack, topics.latched_qos())
+        self.published = 0
+
+    def on_ack(self, msg: Int64) -> None:
+        self.ack = msg.data / 1e9
+
+    def ready(self) -> bool:
+        return not self.with_analyzer or all(
+            p.get_subscription_count() > 0 for p in self.pubs.values())
+
+
+def loop(node: PlayerNode, executor) -> int:  # noqa: ANN001
+    deadline = time.monotonic() + node.startup_timeout
+    while not node.ready():
+        executor.spin_once(timeout_sec=0.01)
+        if time.monotonic() > deadline:
+            node.get_logger().error("the analyzer never subscribed")
+            return 3
+    while True:
+        wall0 = time.monotonic()
+        for topic, _type, t_ns, raw in node.bag.messages(node.names, start_ns=node.start_ns):
+            t = t_ns / 1e9
+            while t > node.ack + node.lead:
+                executor.spin_once(timeout_sec=0.05)
+            if node.rate > 0.0:
+                due = wall0 + (t_ns - node.start_ns) / 1e9 / node.rate
+                while (wait := due - time.monotonic()) > 0:
+                    executor.spin_once(timeout_sec=min(wait, 0.05))
+            node.pubs[topic].publish(raw)
+            node.published += 1
+            if node.published % 64 == 0:
+                executor.spin_once(timeout_sec=0.0)
+        if not node.loop:
+            break
+    for pub in node.pubs.values():
+        pub.wait_for_all_acked(timeout=Duration(seconds=5))
+    return 0
+
+
+def main() -> None:
+    run_node(PlayerNode, loop)
+
+
+if __name__ == "__main__":
+    main()
