@@ -291,12 +291,8 @@ class Pendulum:
         tc, theta, R, noise = self.t, self.theta, self.R, self.noise
         while tc < t:
             b = _next_boundary(theta, noise)
-            if b == PI:
-                tb = tc + (PI - theta) / w
-            elif noise != 0.0 and theta < PI:
-                tb = tc + (PI - theta) / w + (b - (PI + noise)) / w
-            else:
-                tb = tc + (b - theta) / w
+            # The same closed form as _time_of: after the rotation at pi, from pi + noise.
+            tb = tc + (b - theta) / w
             centre = self.centre_of(theta)
             arcs.append((tc, min(tb, t), centre, centre + R * math.sin(theta) / w,
                          R * math.cos(theta), w))

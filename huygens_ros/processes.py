@@ -85,6 +85,11 @@ class Processes:
             while time.monotonic() < deadline and any(n.proc.poll() is None for n in self.nodes):
                 time.sleep(0.05)
 
+    def wait_all(self, *, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and any(n.proc.poll() is None for n in self.nodes):
+            time.sleep(0.05)
+
     def failures(self) -> list[str]:
         out = []
         for n in self.nodes:

@@ -172,6 +172,8 @@ def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: li
             for name in order:
                 procs.start(exes[name], name, params)
             code = _supervise(procs, watch, lambda: interrupted)
+            if not interrupted:
+                procs.wait_all(timeout=10.0)  # the others finish on their own after the run
         finally:
             procs.stop()
             for s, h in old.items():

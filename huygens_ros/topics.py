@@ -85,6 +85,14 @@ def graph_topics(clocks: list[str]) -> dict[str, str]:
     return t
 
 
+def deterministic_topics(clocks: list[str]) -> set[str]:
+    """Topics whose content is fixed by the seed (not by the machine's timing)."""
+    out = {IMPACTS, CROSSINGS, CLOCK, DELAY, LOCKED}
+    for c in clocks:
+        out |= {motion(c), period(c)}
+    return out
+
+
 _FOREVER = {"sec": 9223372036, "nsec": 854775807}
 
 

@@ -13,7 +13,6 @@ import math
 import time
 from pathlib import Path
 
-from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
@@ -31,7 +30,7 @@ from std_msgs.msg import (
 from huygens_ros import __version__, convert, topics
 from huygens_ros.analysis import Analyzer
 from huygens_ros.lockstep import DONE, RETIRED, RUNNING, Status
-from huygens_ros.nodes.common import clock_names, param, require, run_node
+from huygens_ros.nodes.common import clock_names, flush_publishers, param, require, run_node
 
 TYPES = {
     "std_msgs/msg/Header": Header, "std_msgs/msg/Int64MultiArray": Int64MultiArray,
@@ -60,6 +59,7 @@ class AnalyzerNode(Node):
         self.bag = None
         self.counts: dict[str, int] = {}
         self.types = topics.graph_topics(self.names)
+        self.deterministic = topics.deterministic_topics(self.names)
         if self.record:
             self._open_bag(lease)
 
@@ -128,7 +128,11 @@ class AnalyzerNode(Node):
         name, stamp = convert.parse_header_cdr(raw)
         self._write(topics.CROSSINGS, stamp, raw)
         self.crossings += 1
-        for out in self.analysis.add_crossing(name, stamp / 1e9):
+        if name in self.names:
+            self._emit(self.analysis.add_crossing(name, stamp / 1e9))
+
+    def _emit(self, outputs: list) -> None:  # noqa: ANN001
+        for out in outputs:
             t_ns = convert.ns_round(out.t)
             if out.kind == "period":
                 self._publish(topics.period(out.clock), convert.float_msg(out.value), t_ns)
@@ -156,7 +160,7 @@ class AnalyzerNode(Node):
             self.status[k] = s
             self._write(topics.lockstep(self.names[k]), s.time, raw)
             if s.state == RETIRED and (before is None or before.state == RUNNING):
-                self.analysis.clock_stopped(self.names[k], s.time / 1e9, how="stopped")
+                self._emit(self.analysis.clock_stopped(self.names[k], s.time / 1e9, how="stopped"))
 
         return cb
 
@@ -166,7 +170,7 @@ class AnalyzerNode(Node):
             if info.alive_count == 0 and not self.lost[k] and (s is None or s.state != DONE):
                 self.lost[k] = True
                 self.get_logger().warning(f"lost {self.names[k]} at t = {self.motion_t[k]:.3f} s")
-                self.analysis.clock_stopped(self.names[k], self.motion_t[k], how="lost")
+                self._emit(self.analysis.clock_stopped(self.names[k], self.motion_t[k], how="lost"))
 
         return cb
 
@@ -224,7 +228,9 @@ class AnalyzerNode(Node):
     def finish(self) -> dict:
         summary = self.analysis.summary()
         summary["run"] = json.loads(self.run_info)
-        summary["messages"] = dict(sorted(self.counts.items()))
+        # Protocol chatter (statuses, acks) depends on timing; the physics' topics do not.
+        summary["messages"] = {t: c for t, c in sorted(self.counts.items())
+                               if t in self.deterministic}
         text = json.dumps(summary, sort_keys=False)
         end_ns = convert.ns_ceil(max(self.motion_t))
         self._publish(topics.SUMMARY, convert.string_msg(text), end_ns)
@@ -254,7 +260,7 @@ def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
         tmp.replace(path)
     if node.record:
         (Path(node.record) / "summary.json").write_text(text + "\n")
-    node.pubs[topics.SUMMARY].wait_for_all_acked(timeout=Duration(seconds=1))
+    flush_publishers(node.pubs.values(), seconds=1.0)
     return 0
 
 

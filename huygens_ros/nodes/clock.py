@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import time
 
-from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -14,7 +13,15 @@ from std_msgs.msg import Float64MultiArray, Header, Int64, Int64MultiArray
 from huygens_ros import convert, topics
 from huygens_ros.errors import ParameterError
 from huygens_ros.lockstep import DONE, ClockProcess, check_delays
-from huygens_ros.nodes.common import clock_names, index_of, param, require, run_node
+from huygens_ros.nodes.common import (
+    clock_names,
+    drain,
+    flush_publishers,
+    index_of,
+    param,
+    require,
+    run_node,
+)
 from huygens_ros.params import SOUND_SPEED_ALUMINIUM, ClockParams
 from huygens_ros.pendulum import INF
 
@@ -101,9 +108,11 @@ class ClockNode(Node):
             self.create_subscription(Int64, topics.ACK, self.on_ack, topics.latched_qos())
         self.kicks_sent = 0
         self.motion_sent = 0
+        self.callbacks = 0
 
     # -- callbacks: only hand values to the protocol ----------------------------------------
     def on_impact(self, msg: Header) -> None:
+        self.callbacks += 1
         name, stamp = convert.header_from(msg)
         if name in self.names:
             self.proc.on_impact(self.names.index(name), stamp)
@@ -112,6 +121,7 @@ class ClockNode(Node):
         n = len(self.names)
 
         def cb(msg: Int64MultiArray) -> None:
+            self.callbacks += 1
             self.proc.on_status(convert.status_from(msg, n))
 
         return cb
@@ -128,6 +138,7 @@ class ClockNode(Node):
         return cb
 
     def on_ack(self, msg: Int64) -> None:
+        self.callbacks += 1
         self.ack = msg.data / 1e9
 
     # -- the work ---------------------------------------------------------------------------
@@ -156,12 +167,7 @@ class ClockNode(Node):
         self.motion_sent += len(motion)
 
     def on_shutdown(self) -> None:
-        # Let reliable subscribers take the last messages before the writers go away.
-        for pub in (self.pub_impact, self.pub_status, self.pub_motion, self.pub_clock):
-            try:
-                pub.wait_for_all_acked(timeout=Duration(seconds=2))
-            except Exception:  # noqa: BLE001  (context already shut down by Ctrl-C)
-                return
+        flush_publishers((self.pub_impact, self.pub_status, self.pub_motion, self.pub_clock))
 
 
 def loop(node: ClockNode, executor) -> int:  # noqa: ANN001
@@ -188,7 +194,7 @@ def loop(node: ClockNode, executor) -> int:  # noqa: ANN001
         node.work(node.horizon(wall_start))
         if node.proc.done:
             break
-        executor.spin_once(timeout_sec=0.05 if node.rate == 0.0 else 0.002)
+        drain(executor, node, 0.05 if node.rate == 0.0 else 0.002)
     return 0
 
 

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from collections.abc import Callable
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -47,6 +49,35 @@ def make_executor() -> SingleThreadedExecutor:
         return SingleThreadedExecutor()
 
 
+def drain(executor, node: Node, timeout: float) -> None:  # noqa: ANN001
+    """Wait up to `timeout` for a callback, then take every one already waiting.
+
+    A peer publishes its impact and its status back to back; taking both before the
+    protocol runs saves a status message per kick.
+    """
+    executor.spin_once(timeout_sec=timeout)
+    for _ in range(64):
+        before = node.callbacks
+        executor.spin_once(timeout_sec=0.0)
+        if node.callbacks == before:
+            return
+
+
+def flush_publishers(publishers, seconds: float = 3.0) -> None:  # noqa: ANN001
+    """Give reliable subscribers the last messages before the writers disappear."""
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + seconds
+    for pub in publishers:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return
+        try:
+            pub.wait_for_all_acked(timeout=Duration(nanoseconds=int(left * 1e9)))
+        except Exception:  # noqa: BLE001  (context already shut down by a signal)
+            return
+
+
 def run_node(factory: Callable[[], Node], loop: Callable[[Node, object], int]) -> None:
     """`ros2 run` entry: build the node, run its loop, exit with its code; Ctrl-C is clean.
 
@@ -66,12 +97,17 @@ def run_node(factory: Callable[[], Node], loop: Callable[[Node, object], int]) -
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
+    except ParameterException as e:
+        print(f"[{node.get_name() if node else 'huygens_ros'}] error: {e}", file=sys.stderr)
+        code = 2
     finally:
         if node is not None:
             shutdown = getattr(node, "on_shutdown", None)
             if shutdown is not None:
                 try:
                     shutdown()
+                except KeyboardInterrupt:
+                    pass  # a second Ctrl-C while closing: close what we can, quietly
                 except Exception as e:  # noqa: BLE001  (shutdown must finish; say what broke)
                     print(f"[{node.get_name()}] error while shutting down: {e}", file=sys.stderr)
                     code = code or 1

@@ -19,7 +19,7 @@ from std_msgs.msg import Float64MultiArray, Header, Int64MultiArray
 from huygens_ros import convert, topics
 from huygens_ros.lockstep import DONE, RUNNING, Status
 from huygens_ros.motion import rising_crossings
-from huygens_ros.nodes.common import clock_names, param, require, run_node
+from huygens_ros.nodes.common import clock_names, flush_publishers, param, require, run_node
 
 RUNNING_GATE, DONE_GATE = 0, 2
 
@@ -131,18 +131,8 @@ def loop(node: PhotogateNode, executor) -> int:  # noqa: ANN001
             node._next_report = now + 0.05
     node.flush()
     node.report(final=True)
-    try:
-        node.pub.wait_for_all_acked(timeout=_two_seconds())
-        node.pub_status.wait_for_all_acked(timeout=_two_seconds())
-    except Exception:  # noqa: BLE001  (shut down by a signal meanwhile)
-        pass
+    flush_publishers((node.pub, node.pub_status))
     return 0
-
-
-def _two_seconds():  # noqa: ANN202
-    from rclpy.duration import Duration
-
-    return Duration(seconds=2)
 
 
 def main() -> None:

@@ -26,7 +26,7 @@ from std_msgs.msg import Int64
 
 from huygens_ros import topics
 from huygens_ros.bag.reader import open_bag
-from huygens_ros.nodes.common import param, require, run_node
+from huygens_ros.nodes.common import flush_publishers, param, require, run_node
 from huygens_ros.pendulum import INF
 
 _POLICIES = {
@@ -126,8 +126,7 @@ def loop(node: PlayerNode, executor) -> int:  # noqa: ANN001
                 executor.spin_once(timeout_sec=0.0)
         if not node.loop:
             break
-    for pub in node.pubs.values():
-        pub.wait_for_all_acked(timeout=Duration(seconds=5))
+    flush_publishers(node.pubs.values(), seconds=5.0)
     return 0
 
 
