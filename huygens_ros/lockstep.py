@@ -250,10 +250,16 @@ class ClockProcess:
                 p.impulse(t, dv)
                 if self.state != RUNNING:
                     self._flush(motion)
+            if self.i == 0 and self.periods and self.end is None and self._quiet():
+                # At rest by friction with nothing on its way: the core ends the run so too.
+                self.end = self.periods * self.reference_period
             self._dirty = True
         status = self.make_status() if self._dirty else None
         self._dirty = False
         return kicks, motion, status
+
+    def _quiet(self) -> bool:
+        return self.pendulum.next_kick_time() == INF and not self.pending
 
     def _after_kick(self, t: float) -> None:
         self.seen[self.i] += 1

@@ -258,8 +258,19 @@ def _delegate(command: str, rest: list[str]) -> int:
     return bench.main(rest)
 
 
+DELEGATED = ("report", "repair", "lockmap", "bench")
+
+
 def main(argv: list[str] | None = None) -> int:
     ros_defaults()
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] in DELEGATED:
+        # Their own parsers take every option, so argparse must not look at them here.
+        try:
+            return _delegate(argv[0], argv[1:])
+        except HuygensError as e:
+            print(f"huygens-rig {argv[0]}: error: {e}", file=sys.stderr)
+            return 1
     args = parser().parse_args(argv)
     try:
         if args.command == "run":

@@ -120,6 +120,10 @@ class Wall:
         p.impulse(t, dv)
         self.next_kick[i] = p.next_kick_time()
 
+    def _first_clock_quiet(self) -> bool:
+        """Clock 0 will not kick again on its own: stopped, or at rest by friction."""
+        return self.stopped[0] < INF or (self.next_kick[0] == INF and not self.pending[0])
+
     def run(
         self,
         *,
@@ -149,6 +153,8 @@ class Wall:
                 break
             if kind == 1:
                 self._impulse(i)
+                if i == 0 and periods is not None and end == INF and self._first_clock_quiet():
+                    end = end_time_fallback(self.params[0], periods)
                 continue
             t = self._kick(i)
             kicks[i].append(t)
@@ -159,7 +165,7 @@ class Wall:
                 phases.append([p.phase_at(t) for p in self.pendulums])
                 if periods is not None and self.kick_count[0] == periods:
                     end = min(end, t)
-            if periods is not None and end == INF and self.stopped[0] < INF:
+            if periods is not None and end == INF and self._first_clock_quiet():
                 end = end_time_fallback(self.params[0], periods)
         return Run(
             kicks=[np.array(k) for k in kicks],
