@@ -182,11 +182,10 @@ def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: li
     failed = procs.failures()
     if interrupted:
         print("huygens-rig: interrupted; every node stopped", file=sys.stderr)
-        return 130 if not failed else 1
     if failed:
         print(f"huygens-rig: node failed: {', '.join(failed)}", file=sys.stderr)
         return 1
-    return code
+    return 130 if interrupted else code
 
 
 def _supervise(procs: Processes, watch: str, interrupted) -> int:  # noqa: ANN001

@@ -72,13 +72,17 @@ class Rig:
 
     def children(self) -> dict[str, int]:
         """node name -> pid of the rig's node processes."""
-        out = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True).stdout
         pids = {}
-        for line in out.splitlines():
-            if (m := re.search(r"__node:=(\w+)", line)) and f"huygens-run-" in line:
-                pid = int(line.split()[0])
-                if _is_descendant(pid, self.proc.pid):
-                    pids[m.group(1)] = pid
+        for d in Path("/proc").iterdir():
+            if not d.name.isdigit():
+                continue
+            try:
+                args = (d / "cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            names = [a[len(b"__node:="):].decode() for a in args if a.startswith(b"__node:=")]
+            if names and _is_descendant(int(d.name), self.proc.pid):
+                pids[names[0]] = int(d.name)
         return pids
 
 
