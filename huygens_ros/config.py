@@ -18,7 +18,7 @@ CLOCK_PARAMS = {
     "omega": float, "mu": float, "h": float, "alpha": float, "initial_phase": float,
     "amplitude": float, "noise": float, "seed": int, "stop_at_period": int, "stop_mode": str,
     "coupling": list, "positions": list, "sound_speed": float, "peer_lease": float,
-    "flow_lead": float, "startup_timeout": float, "use_sim_time": bool,
+    "flow_lead": float, "startup_timeout": float, "use_sim_time": bool, "motion_every": int,
 }
 PHOTOGATE_PARAMS = {
     "gate": float, "timing_uncertainty": float, "resolution": float, "seed": int,

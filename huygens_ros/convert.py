@@ -60,6 +60,20 @@ def parse_header_cdr(raw: bytes) -> tuple[str, int]:
     return raw[16 : 16 + n - 1].decode(), sec * NS + nsec
 
 
+def parse_status_cdr(raw: bytes, n: int) -> Status:
+    """A serialized lockstep status without rclpy: its numbers end the CDR buffer."""
+    k = 7 + n
+    if len(raw) < 8 * k + 4:
+        raise ValueError(f"lockstep status of {len(raw)} bytes is too short for {n} clocks")
+    return Status.decode(struct.unpack_from(f"<{k}q", raw, len(raw) - 8 * k), n)
+
+
+def parse_motion_end_cdr(raw: bytes) -> float:
+    """t1 of the last arc of a serialized motion message (never empty: a clock sends
+    motion only when it has moved); the arcs' numbers end the CDR buffer."""
+    return struct.unpack_from("<d", raw, len(raw) - 8 * (ARC_FIELDS - 1))[0]
+
+
 def status_msg(status: Status) -> Int64MultiArray:
     return Int64MultiArray(data=status.encode())
 

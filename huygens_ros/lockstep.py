@@ -113,6 +113,7 @@ class ClockProcess:
         periods: int = 0,
         reference_period: float = 0.0,
         motion: bool = True,
+        motion_every: int = 1,
     ) -> None:
         if not 0 <= index < n:
             raise ParameterError("index", index, f"0 <= index < {n}")
@@ -130,6 +131,8 @@ class ClockProcess:
         self.end: float | None = None
         self.motion_count = 0
         self._arcs: list[Arc] | None = [] if motion else None
+        self.motion_every = int(motion_every)  # kicks per motion message
+        self._unsent_kicks = 0
         self._dirty = True
         self.horizon = INF  # flow control / pacing: events later than this wait
 
@@ -226,6 +229,7 @@ class ClockProcess:
         """
         kicks: list[Kick] = []
         motion: list[list[Arc]] = []
+        moved = False
         p = self.pendulum
         while self.state != DONE:
             k = p.next_kick_time() if self.state == RUNNING else INF
@@ -243,20 +247,30 @@ class ClockProcess:
                 p.kick()
                 kicks.append(Kick(stamp_ns(t), t, self.leader))
                 self._after_kick(t)
-                self._flush(motion)
+                self._unsent_kicks += 1
+                if self._unsent_kicks >= self.motion_every or self.state != RUNNING:
+                    self._flush(motion)
             else:
                 _, _, dv = heapq.heappop(self.pending)
                 self._record(t)
                 p.impulse(t, dv)
                 if self.state != RUNNING:
                     self._flush(motion)
+            moved = True
             if self.i == 0 and self.periods and self.end is None and self._quiet():
                 # At rest by friction with nothing on its way: the core ends the run so too.
                 self.end = self.periods * self.reference_period
             self._dirty = True
-        status = self.make_status() if self._dirty else None
-        self._dirty = False
+        status = None
+        if self._dirty and (kicks or moved or not self._status_in_flight()):
+            status, self._dirty = self.make_status(), False
         return kicks, motion, status
+
+    def _status_in_flight(self) -> bool:
+        """A peer's impact came before its status: that status is on its way, and my
+        answer can wait for it (it saves a status message per kick)."""
+        return any(not self.gone[j] and s is not None and self.seen[j] > s.kicks
+                   for j, s in enumerate(self.status))
 
     def _quiet(self) -> bool:
         return self.pendulum.next_kick_time() == INF and not self.pending
@@ -278,6 +292,7 @@ class ClockProcess:
             self._arcs.extend(self.pendulum.arcs_to(t))
 
     def _flush(self, motion: list[list[Arc]]) -> None:
+        self._unsent_kicks = 0
         if self._arcs:
             motion.append(self._arcs)
             self.motion_count += 1

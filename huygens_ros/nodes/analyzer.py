@@ -155,7 +155,7 @@ class AnalyzerNode(Node):
         n = len(self.names)
 
         def cb(raw: bytes) -> None:
-            s = convert.status_from(_deserialize(raw, Int64MultiArray), n)
+            s = convert.parse_status_cdr(raw, n)
             before = self.status[k]
             self.status[k] = s
             self._write(topics.lockstep(self.names[k]), s.time, raw)
@@ -176,10 +176,8 @@ class AnalyzerNode(Node):
 
     def _motion_cb(self, k: int):  # noqa: ANN202
         def cb(raw: bytes) -> None:
-            msg = _deserialize(raw, Float64MultiArray)
             self.motion[k] += 1
-            if msg.data:
-                self.motion_t[k] = msg.data[-5]  # t1 of the last arc
+            self.motion_t[k] = convert.parse_motion_end_cdr(raw)
             self._write(topics.motion(self.names[k]), convert.ns_ceil(self.motion_t[k]), raw)
 
         return cb

@@ -55,6 +55,8 @@ class ClockNode(Node):
         self.lead = float(param(self, "flow_lead", 100.0))
         lease = float(param(self, "peer_lease", 1.0))
         self.startup_timeout = float(param(self, "startup_timeout", 30.0))
+        motion_every = int(param(self, "motion_every", 8))
+        require("motion_every", motion_every, motion_every >= 1, "an integer >= 1 (kicks)")
         with_photogate = bool(param(self, "with_photogate", False))
         with_analyzer = bool(param(self, "with_analyzer", False))
 
@@ -80,7 +82,7 @@ class ClockNode(Node):
             reference = self.params.period if self.me == 0 else 0.0
         self.proc = ClockProcess(
             self.me, n, self.params, alpha=row, delay=delay[self.me], seed=seed,
-            periods=self.periods, reference_period=reference,
+            periods=self.periods, reference_period=reference, motion_every=motion_every,
         )
 
         me = self.names[self.me]
@@ -155,14 +157,16 @@ class ClockNode(Node):
         self.proc.horizon = horizon
         kicks, motion, status = self.proc.step()
         me = self.names[self.me]
+        # The peers wait for the impact and the status; the rest is off their critical path.
         for k in kicks:
             self.pub_impact.publish(convert.impact_msg(k.stamp, me))
+        if status is not None:
+            self.pub_status.publish(convert.status_msg(status))
+        for k in kicks:
             if k.leader:
                 self.pub_clock.publish(convert.clock_msg(k.stamp))
         for arcs in motion:
             self.pub_motion.publish(convert.motion_msg(arcs))
-        if status is not None:
-            self.pub_status.publish(convert.status_msg(status))
         self.kicks_sent += len(kicks)
         self.motion_sent += len(motion)
 

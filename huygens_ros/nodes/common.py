@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -41,12 +42,14 @@ def require(name: str, value: float, ok: bool, valid: str) -> None:
 def make_executor() -> SingleThreadedExecutor:
     """The events executor halves DDS latency here; its spin() ran nothing in this wheel,
     so every node drives it with spin_once() in its own loop."""
-    try:
-        from rclpy.experimental import EventsExecutor
+    if os.environ.get("HUYGENS_EXECUTOR", "events") == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
 
-        return EventsExecutor()  # type: ignore[return-value]
-    except Exception:  # noqa: BLE001  (older rclpy: no experimental executor)
-        return SingleThreadedExecutor()
+            return EventsExecutor()  # type: ignore[return-value]
+        except Exception:  # noqa: BLE001  (older rclpy: no experimental executor)
+            pass
+    return SingleThreadedExecutor()
 
 
 def drain(executor, node: Node, timeout: float) -> None:  # noqa: ANN001

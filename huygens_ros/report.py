@@ -1,0 +1,406 @@
+"""``huygens-rig report BAG [--out DIR]``: a recorded run's summary and the paper's figures.
+
+Figures (PNG, matplotlib's Agg renderer, no display needed):
+
+* ``delay.png``: delay between the clocks in period units over time, from
+  ``/analyzer/delay`` (and ``/analyzer/<clock>/delay`` with more clocks), with the
+  analyzer's locked stretches shaded: plateaus near half-integers and the escapes
+  between them (the paper's Figs. 4 and 5).
+* ``periods.png``: each clock's running-average period from ``/analyzer/<clock>/period``,
+  with a marker where a clock stopped (Figs. 5 and 6).
+* ``phase_<clock>.png``: the phase portrait (omega*q, v) of the last few cycles, from the
+  exact arcs on ``/<clock>/motion`` (Fig. 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from huygens_ros.bag import BagReader, deserialize, open_bag
+from huygens_ros.errors import BagError
+
+PROG = "huygens-rig report"
+SUMMARY_TOPIC = "/analyzer/summary"
+LOCKED_TOPIC = "/analyzer/locked"
+_DELAY = re.compile(r"^/analyzer/(?:([^/]+)/)?delay$")
+_PERIOD = re.compile(r"^/analyzer/([^/]+)/period$")
+_MOTION = re.compile(r"^/([^/]+)/motion$")
+ARC_FIELDS = 6  # t0, t1, centre, q0, v0, omega
+NS = 1e-9
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description="Print a recorded run's summary and draw its figures as PNG files.",
+    )
+    parser.add_argument("bag", help="rosbag2 directory (or .mcap file) written by the rig")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="directory for the PNG files (default: BAG_report next to the bag)",
+    )
+    parser.add_argument(
+        "--cycles",
+        type=_positive_int,
+        default=5,
+        help="cycles of each clock in its phase portrait (default 5)",
+    )
+    return parser
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        msg = f"{text!r} is not a positive integer"
+        raise argparse.ArgumentTypeError(msg)
+    return value
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns 0, 1 for a bag (or output) problem, 2 for bad arguments."""
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse has printed its usage line already
+        return int(exc.code) if isinstance(exc.code, int) else 2
+    try:
+        report(Path(args.bag), out=args.out, cycles=args.cycles)
+    except BagError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"{PROG}: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # a broken bag must not end in a traceback
+        if os.environ.get("HUYGENS_DEBUG"):
+            raise
+        print(
+            f"{PROG}: unexpected {type(exc).__name__}: {exc} (HUYGENS_DEBUG=1 shows where)",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def default_out(bag: Path) -> Path:
+    base = bag.with_suffix("") if bag.suffix == ".mcap" else bag
+    return base.with_name(f"{base.name}_report")
+
+
+def report(bag_path: Path, *, out: Path | None = None, cycles: int = 5) -> list[Path]:
+    """Print the summary and write the figures; returns the PNG paths written."""
+    bag = open_bag(bag_path)
+    data = _collect(bag)
+    _print_overview(bag, data)
+    figures = []
+    out = out if out is not None else default_out(bag_path)
+    if data["delays"] or data["periods"]:
+        out.mkdir(parents=True, exist_ok=True)
+    stops = _stops(bag, data)
+    if data["delays"]:
+        figures.append(_delay_figure(out, data))
+    if data["periods"]:
+        figures.append(_period_figure(out, data, stops))
+    for clock in sorted(data["motion_topics"]):
+        arcs = _last_arcs(bag, data["motion_topics"][clock], cycles)
+        if arcs is None:
+            print(f"  {clock}: no usable motion arcs; phase portrait skipped")
+            continue
+        out.mkdir(parents=True, exist_ok=True)
+        figures.append(_phase_figure(out, clock, arcs, cycles))
+    if figures:
+        print("figures:")
+        for path in figures:
+            print(f"  {path}")
+    else:
+        print("figures: none (no analyzer or motion topics in this bag)")
+    return figures
+
+
+# -- reading ---------------------------------------------------------------------------
+
+
+def _value(msgtype: str, raw: bytes) -> Any:
+    return deserialize(msgtype, raw).data
+
+
+def _collect(bag: BagReader) -> dict[str, Any]:
+    delays: dict[str, tuple[list[float], list[float]]] = {}
+    periods: dict[str, tuple[list[float], list[float]]] = {}
+    locked: dict[str, list[tuple[float, bool]]] = {}
+    motion_topics: dict[str, str] = {}
+    wanted: list[str] = []
+    summary: tuple[float, str] | None = None
+    for topic, info in bag.topics.items():
+        if (m := _DELAY.match(topic)) and info.msgtype == "std_msgs/msg/Float64":
+            delays[m[1] or "delay"] = ([], [])
+            wanted.append(topic)
+        elif (m := _PERIOD.match(topic)) and info.msgtype == "std_msgs/msg/Float64":
+            periods[m[1]] = ([], [])
+            wanted.append(topic)
+        elif (m := _MOTION.match(topic)) and info.msgtype == "std_msgs/msg/Float64MultiArray":
+            motion_topics[m[1]] = topic
+        elif topic == SUMMARY_TOPIC and info.msgtype == "std_msgs/msg/String":
+            wanted.append(topic)
+        elif topic == LOCKED_TOPIC and info.msgtype == "std_msgs/msg/Bool":
+            wanted.append(topic)
+    if wanted:
+        for topic, msgtype, t_ns, raw in bag.messages(wanted):
+            t = t_ns * NS
+            if topic == SUMMARY_TOPIC:
+                summary = (t, _value(msgtype, raw))
+            elif topic == LOCKED_TOPIC:
+                locked.setdefault("delay", []).append((t, bool(_value(msgtype, raw))))
+            elif m := _DELAY.match(topic):
+                series = delays[m[1] or "delay"]
+                series[0].append(t)
+                series[1].append(float(_value(msgtype, raw)))
+            elif m := _PERIOD.match(topic):
+                series = periods[m[1]]
+                series[0].append(t)
+                series[1].append(float(_value(msgtype, raw)))
+    return {
+        "delays": {k: v for k, v in delays.items() if v[0]},
+        "periods": {k: v for k, v in periods.items() if v[0]},
+        "locked": locked,
+        "motion_topics": motion_topics,
+        "summary": summary,
+    }
+
+
+def _last_arcs(bag: BagReader, topic: str, cycles: int) -> np.ndarray | None:
+    """Arcs covering the last `cycles` cycles, reading only the end of the bag if it can."""
+    if bag.end_ns is None or bag.topics[topic].count == 0:
+        return None
+    window_ns = 60 * 10**9
+    while True:
+        start = max(bag.start_ns or 0, bag.end_ns - window_ns)
+        rows = []
+        for _, msgtype, _, raw in bag.messages([topic], start_ns=start):
+            values = np.asarray(_value(msgtype, raw), dtype=float)
+            if values.size % ARC_FIELDS:
+                continue  # not arcs; skip rather than misdraw
+            rows.append(values.reshape(-1, ARC_FIELDS))
+        arcs = np.concatenate(rows) if rows else np.empty((0, ARC_FIELDS))
+        arcs = arcs[np.isfinite(arcs).all(axis=1) & (arcs[:, 5] > 0) & (arcs[:, 1] > arcs[:, 0])]
+        if len(arcs):
+            t_end = arcs[:, 1].max()
+            span = cycles * 2 * math.pi / float(np.median(arcs[:, 5]))
+            if arcs[:, 0].min() <= t_end - span or start <= (bag.start_ns or 0):
+                return arcs[arcs[:, 1] > t_end - span]
+        elif start <= (bag.start_ns or 0):
+            return None
+        window_ns *= 4
+
+
+def _stops(bag: BagReader, data: dict[str, Any]) -> dict[str, float]:
+    """Clock -> time it stopped: the analyzer's verdict, else where its periods end."""
+    stops: dict[str, float] = {}
+    summary = _parse_summary(data)
+    if isinstance(summary, dict) and isinstance(summary.get("stops"), list):
+        for stop in summary["stops"]:
+            if isinstance(stop, dict) and isinstance(stop.get("t"), (int, float)):
+                stops[str(stop.get("clock"))] = float(stop["t"])
+    end = (bag.end_ns or 0) * NS
+    for clock, (times, values) in data["periods"].items():
+        if clock in stops or len(times) < 3:
+            continue
+        typical = float(np.median(values))
+        if math.isfinite(typical) and typical > 0 and end - times[-1] > 3 * typical:
+            stops[clock] = times[-1]
+    return stops
+
+
+def _parse_summary(data: dict[str, Any]) -> Any:
+    if data["summary"] is None:
+        return None
+    try:
+        return json.loads(data["summary"][1])
+    except ValueError:
+        return None
+
+
+# -- printing ---------------------------------------------------------------------------
+
+
+def _print_overview(bag: BagReader, data: dict[str, Any]) -> None:
+    print(f"bag: {bag.path}")
+    print(
+        f"  {bag.message_count} messages on {len(bag.topics)} topics, "
+        f"{bag.duration_ns * NS:.3f} s of simulated time"
+    )
+    for name, info in sorted(bag.topics.items()):
+        print(f"    {name:<34} {info.msgtype:<32} {info.count:>9}")
+    if bag.metadata:
+        params = ", ".join(f"{k}={json.dumps(v)}" for k, v in sorted(bag.metadata.items()))
+        print(f"  run: {params}")
+    if data["summary"] is None:
+        print("summary: none recorded (no /analyzer/summary message)")
+        return
+    t, text = data["summary"]
+    parsed = _parse_summary(data)
+    print(f"summary (last {SUMMARY_TOPIC}, at t = {t:.3f} s):")
+    print(json.dumps(parsed, indent=2, sort_keys=False) if parsed is not None else text)
+
+
+# -- figures ----------------------------------------------------------------------------
+
+
+def _time_axis(span_s: float) -> tuple[float, str]:
+    for scale, unit in ((86400.0, "days"), (3600.0, "h"), (60.0, "min")):
+        if span_s >= 3 * scale:
+            return scale, unit
+    return 1.0, "s"
+
+
+def _new_figure(width: float = 8.0, height: float = 4.5) -> Any:
+    # The object API with its own Agg canvas: no pyplot state, no display needed.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _delay_figure(out: Path, data: dict[str, Any]) -> Path:
+    fig = _new_figure()
+    ax = fig.subplots()
+    span = max(max(t) for t, _ in data["delays"].values())
+    scale, unit = _time_axis(span)
+    lo, hi = math.inf, -math.inf
+    for name, (times, values) in sorted(data["delays"].items()):
+        label = "clock_2 - clock_1" if name == "delay" else f"{name} - clock_1"
+        ax.plot(np.asarray(times) / scale, values, lw=0.9, label=label)
+        finite = [v for v in values if math.isfinite(v)]
+        if finite:
+            lo, hi = min(lo, min(finite)), max(hi, max(finite))
+    for start, stop in _locked_spans(data["locked"].get("delay", []), span):
+        ax.axvspan(start / scale, stop / scale, color="tab:green", alpha=0.12, lw=0)
+    if math.isfinite(lo) and hi - lo < 40:
+        # Phase opposition sits on half-integers: make plateaus and escapes readable.
+        for k in range(math.floor(lo - 0.5), math.ceil(hi + 0.5) + 1):
+            ax.axhline(k + 0.5, color="0.6", lw=0.5, ls=":")
+    ax.set_xlabel(f"simulated time ({unit})")
+    ax.set_ylabel("delay (periods)")
+    ax.set_title("Delay between the clocks (shaded: analyzer reports locked)")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    path = out / "delay.png"
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def _locked_spans(changes: list[tuple[float, bool]], end: float) -> list[tuple[float, float]]:
+    spans, since = [], None
+    for t, state in changes:
+        if state and since is None:
+            since = t
+        elif not state and since is not None:
+            spans.append((since, t))
+            since = None
+    if since is not None:
+        spans.append((since, end))
+    return spans
+
+
+def _period_figure(out: Path, data: dict[str, Any], stops: dict[str, float]) -> Path:
+    fig = _new_figure()
+    ax = fig.subplots()
+    span = max(max(t) for t, _ in data["periods"].values())
+    span = max([span, *stops.values()])
+    scale, unit = _time_axis(span)
+    colours = {}
+    for name, (times, values) in sorted(data["periods"].items()):
+        (line,) = ax.plot(np.asarray(times) / scale, values, lw=0.9, label=name)
+        colours[name] = line.get_color()
+    for name, t in sorted(stops.items()):
+        colour = colours.get(name, "k")
+        ax.axvline(t / scale, color=colour, ls="--", lw=1.0)
+        ax.annotate(
+            f"{name} stopped",
+            xy=(t / scale, 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(-4, -4),
+            textcoords="offset points",
+            ha="right",
+            va="top",
+            rotation=90,
+            fontsize=8,
+            color=colour,
+        )
+    ax.set_xlabel(f"simulated time ({unit})")
+    ax.set_ylabel("running-average period (s)")
+    ax.set_title("Periods of the clocks")
+    ax.ticklabel_format(axis="y", useOffset=False)
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    path = out / "periods.png"
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def arc_states(arc: np.ndarray, samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, q, v) sampled on [t0, t1] of one arc [t0, t1, centre, q0, v0, omega]."""
+    t0, t1, centre, q0, v0, w = (float(x) for x in arc)
+    s = np.linspace(0.0, t1 - t0, samples)
+    cos, sin = np.cos(w * s), np.sin(w * s)
+    q = centre + (q0 - centre) * cos + (v0 / w) * sin
+    v = -(q0 - centre) * w * sin + v0 * cos
+    return t0 + s, q, v
+
+
+def _phase_figure(out: Path, clock: str, arcs: np.ndarray, cycles: int) -> Path:
+    fig = _new_figure(5.5, 5.5)
+    ax = fig.subplots()
+    w_ref = float(np.median(arcs[:, 5]))
+    t_end = float(arcs[:, 1].max())
+    span = t_end - float(arcs[:, 0].min())
+    for arc in arcs:
+        n = max(8, int(200 * (arc[1] - arc[0]) * arc[5] / (2 * math.pi)))
+        t, q, v = arc_states(arc, n)
+        # Older cycles fade, so the limit cycle (or the run-down spiral) reads at a glance.
+        age = (t_end - t[-1]) / span if span > 0 else 0.0
+        ax.plot(w_ref * q, v, color="tab:blue", lw=0.9, alpha=1.0 - 0.7 * age)
+    # A kick (or a neighbour's impulse) is where the velocity jumps between two arcs.
+    before = _end_velocity(arcs[:-1])
+    jump = np.abs(arcs[1:, 4] - before) > 1e-9 * w_ref
+    if jump.any():
+        x = w_ref * arcs[1:, 3][jump]
+        ax.vlines(x, before[jump], arcs[1:, 4][jump], color="tab:red", lw=1.5)
+        ax.plot(x, arcs[1:, 4][jump], "o", ms=2.5, color="tab:red", label="kick")
+        ax.legend(loc="upper right", fontsize=8)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(r"$\omega\,q$ (rad/s)")
+    ax.set_ylabel(r"$v = dq/dt$ (rad/s)")
+    ax.set_title(f"{clock}: phase portrait, last {cycles} cycles to t = {t_end:.1f} s")
+    ax.grid(alpha=0.3)
+    path = out / f"phase_{clock}.png"
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def _end_velocity(arcs: np.ndarray) -> np.ndarray:
+    t0, t1, centre, q0, v0, w = arcs.T
+    s = t1 - t0
+    return -(q0 - centre) * w * np.sin(w * s) + v0 * np.cos(w * s)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
