@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench clean
+.PHONY: install demo test lint bench clean bags
 
 install: $(STAMP)
 
@@ -34,3 +34,11 @@ bench: install
 
 clean:
 	rm -rf $(VENV) build *.egg-info runs
+
+# The example bags in bags/ (see bags/README.md); test/graph/test_bags.py remakes the first.
+BAGS := fig4_eps1.5e-4:config/paper_fig4_eps1.5e-4.yaml fig4_eps3e-3:config/paper_fig4_eps3e-3.yaml fig6_stop:config/example_fig6_stop.yaml
+bags: install
+	@for b in $(BAGS); do name=$${b%%:*}; cfg=$${b#*:}; rm -rf bags/$$name; \
+	  $(BIN)/huygens-rig run --config $$cfg --periods 2000 --record bags/$$name > /dev/null || exit 1; \
+	  printf '{"args": ["run", "--config", "%s", "--periods", "2000"]}\n' $$cfg > bags/$$name/made_with.json; \
+	  du -sh bags/$$name; done

@@ -19,7 +19,9 @@ import json
 import math
 import os
 import re
+import struct
 import sys
+from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -36,6 +38,8 @@ _DELAY = re.compile(r"^/analyzer/(?:([^/]+)/)?delay$")
 _PERIOD = re.compile(r"^/analyzer/([^/]+)/period$")
 _MOTION = re.compile(r"^/([^/]+)/motion$")
 ARC_FIELDS = 6  # t0, t1, centre, q0, v0, omega
+# Half-swings, kicks and the neighbours' impulses: a cycle has a handful of arcs.
+ARCS_PER_CYCLE = 40
 NS = 1e-9
 
 
@@ -136,7 +140,15 @@ def report(bag_path: Path, *, out: Path | None = None, cycles: int = 5) -> list[
 # -- reading ---------------------------------------------------------------------------
 
 
+_CDR_LE = b"\x00\x01"
+_SCALARS = {"std_msgs/msg/Float64": struct.Struct("<d"), "std_msgs/msg/Bool": struct.Struct("<?")}
+
+
 def _value(msgtype: str, raw: bytes) -> Any:
+    """A message's ``data`` field; scalars straight from little-endian CDR (~0.6 us, not 11)."""
+    scalar = _SCALARS.get(msgtype)
+    if scalar is not None and raw[:2] == _CDR_LE and len(raw) >= 4 + scalar.size:
+        return scalar.unpack_from(raw, 4)[0]
     return deserialize(msgtype, raw).data
 
 
@@ -185,26 +197,33 @@ def _collect(bag: BagReader) -> dict[str, Any]:
 
 
 def _last_arcs(bag: BagReader, topic: str, cycles: int) -> np.ndarray | None:
-    """Arcs covering the last `cycles` cycles, reading only the end of the bag if it can."""
+    """The arcs of the last `cycles` cycles (at most ARCS_PER_CYCLE per cycle).
+
+    Reads a window at the end of the bag, widening it until the arcs cover the cycles
+    wanted; only the last messages are kept, so memory stays small whatever the bag.
+    """
     if bag.end_ns is None or bag.topics[topic].count == 0:
         return None
+    limit = ARCS_PER_CYCLE * cycles
+    first = bag.start_ns or 0
     window_ns = 60 * 10**9
     while True:
-        start = max(bag.start_ns or 0, bag.end_ns - window_ns)
-        rows = []
+        start = max(first, bag.end_ns - window_ns)
+        # Each message holds at least one arc, so the last `limit` messages are enough.
+        recent: deque[np.ndarray] = deque(maxlen=limit)
         for _, msgtype, _, raw in bag.messages([topic], start_ns=start):
             values = np.asarray(_value(msgtype, raw), dtype=float)
-            if values.size % ARC_FIELDS:
-                continue  # not arcs; skip rather than misdraw
-            rows.append(values.reshape(-1, ARC_FIELDS))
-        arcs = np.concatenate(rows) if rows else np.empty((0, ARC_FIELDS))
-        arcs = arcs[np.isfinite(arcs).all(axis=1) & (arcs[:, 5] > 0) & (arcs[:, 1] > arcs[:, 0])]
+            if values.size and values.size % ARC_FIELDS == 0:  # else not arcs: skip
+                recent.append(values.reshape(-1, ARC_FIELDS))
+        arcs = np.concatenate(recent) if recent else np.empty((0, ARC_FIELDS))
+        ok = np.isfinite(arcs).all(axis=1) & (arcs[:, 5] > 0) & (arcs[:, 1] > arcs[:, 0])
+        arcs = arcs[ok][-limit:]
         if len(arcs):
             t_end = arcs[:, 1].max()
             span = cycles * 2 * math.pi / float(np.median(arcs[:, 5]))
-            if arcs[:, 0].min() <= t_end - span or start <= (bag.start_ns or 0):
+            if len(arcs) == limit or arcs[:, 0].min() <= t_end - span or start <= first:
                 return arcs[arcs[:, 1] > t_end - span]
-        elif start <= (bag.start_ns or 0):
+        elif start <= first:
             return None
         window_ns *= 4
 
@@ -372,15 +391,24 @@ def _phase_figure(out: Path, clock: str, arcs: np.ndarray, cycles: int) -> Path:
     w_ref = float(np.median(arcs[:, 5]))
     t_end = float(arcs[:, 1].max())
     span = t_end - float(arcs[:, 0].min())
+    segments, alphas = [], []
     for arc in arcs:
-        n = max(8, int(200 * (arc[1] - arc[0]) * arc[5] / (2 * math.pi)))
+        n = max(8, min(400, int(200 * (arc[1] - arc[0]) * arc[5] / (2 * math.pi))))
         t, q, v = arc_states(arc, n)
+        segments.append(np.column_stack((w_ref * q, v)))
         # Older cycles fade, so the limit cycle (or the run-down spiral) reads at a glance.
-        age = (t_end - t[-1]) / span if span > 0 else 0.0
-        ax.plot(w_ref * q, v, color="tab:blue", lw=0.9, alpha=1.0 - 0.7 * age)
+        alphas.append(1.0 - 0.7 * ((t_end - t[-1]) / span if span > 0 else 0.0))
+    from matplotlib.collections import LineCollection
+
+    colours = np.zeros((len(alphas), 4))
+    colours[:, :3] = (0.12, 0.47, 0.71)  # tab:blue
+    colours[:, 3] = alphas
+    ax.add_collection(LineCollection(segments, colors=colours, linewidths=0.9))
+    ax.autoscale_view()
     # A kick (or a neighbour's impulse) is where the velocity jumps between two arcs.
     before = _end_velocity(arcs[:-1])
-    jump = np.abs(arcs[1:, 4] - before) > 1e-9 * w_ref
+    joined = np.abs(arcs[1:, 0] - arcs[:-1, 1]) <= 1e-9 * np.maximum(1.0, np.abs(arcs[1:, 0]))
+    jump = joined & (np.abs(arcs[1:, 4] - before) > 1e-9 * w_ref)
     if jump.any():
         x = w_ref * arcs[1:, 3][jump]
         ax.vlines(x, before[jump], arcs[1:, 4][jump], color="tab:red", lw=1.5)

@@ -107,7 +107,7 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict]:
                           "with_analyzer": True}
     analyzer = _typed(config.node_params(cfg, "analyzer"), config.ANALYZER_PARAMS)
     run_info = {
-        "package_version": __version__, "clocks": args.clocks, "periods": args.periods,
+        "huygens_ros_version": __version__, "clocks": args.clocks, "periods": args.periods,
         "config": {**nodes, "analyzer": analyzer},
         "config_file": str(args.config) if args.config else None,
         "predictions": predictions(cores[names[0]], cores[names[1]], clocks[names[0]]),
@@ -230,7 +230,8 @@ def cmd_play(args: argparse.Namespace) -> int:
         nodes["analyzer"] = {
             **_typed(dict(recorded), config.ANALYZER_PARAMS),
             "clocks": clocks, "record": "", "summary_file": str(args.summary or ""),
-            "with_photogate": True, "run_info": json.dumps(info, sort_keys=True),
+            "with_photogate": True, "photogate_paces": False,
+            "run_info": json.dumps(info, sort_keys=True),
             "predictions": json.dumps(info.get("predictions", {})),
         }
         order = ["analyzer", "player"]
@@ -239,15 +240,25 @@ def cmd_play(args: argparse.Namespace) -> int:
                   watch="analyzer" if args.analyze else "player")
 
 
+def cmd_repair(argv: list[str]) -> int:
+    """Like `ros2 bag reindex`: rebuild a killed recorder's bag from what reached the disk."""
+    from huygens_ros.bag.repair import repair
+
+    ap = argparse.ArgumentParser(prog="huygens-rig repair", description=cmd_repair.__doc__)
+    ap.add_argument("bag", type=Path)
+    args = ap.parse_args(argv)
+    report = repair(args.bag)
+    print(json.dumps(report, indent=2, default=str))
+    return 0
+
+
 def _delegate(command: str, rest: list[str]) -> int:
     if command == "report":
         from huygens_ros import report
 
         return report.main(rest)
     if command == "repair":
-        from huygens_ros.bag import repair
-
-        return repair.main(rest)
+        return cmd_repair(rest)
     if command == "lockmap":
         from huygens_ros import lockmap
 

@@ -190,3 +190,19 @@ def test_bad_arguments_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["bag", "--cycles", "0"]) == 2
     assert "positive integer" in capsys.readouterr().err
     assert main(["--help"]) == 0
+
+
+def test_phase_portrait_keeps_a_bounded_number_of_arcs(tmp_path: Path) -> None:
+    """Arcs whose times ignore the log time (here: the same arcs over and over)."""
+    from huygens_ros.report import ARCS_PER_CYCLE, _last_arcs
+
+    arcs = arcs_for(3.0)
+    raw = serialize_message(Float64MultiArray(data=[float(x) for x in arcs.ravel()]))
+    with BagWriter(tmp_path / "odd", metadata={}) as w:
+        w.add_topic("/clock_1/motion", "std_msgs/msg/Float64MultiArray")
+        for k in range(3000):
+            w.write("/clock_1/motion", k * 50_000_000, raw)
+    got = _last_arcs(open_bag(tmp_path / "odd"), "/clock_1/motion", 2)
+    assert got is not None and 0 < len(got) <= 2 * ARCS_PER_CYCLE
+    assert main([str(tmp_path / "odd"), "--out", str(tmp_path / "figs")]) == 0
+    assert_picture(tmp_path / "figs" / "phase_clock_1.png")

@@ -15,10 +15,13 @@ left in the file first, then its body is parsed by mcap's own record classes.
 
 from __future__ import annotations
 
+import argparse
 import io
 import json
 import os
 import struct
+import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -353,4 +356,38 @@ def _fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
-__all__ = ["repair"]
+def main(argv: Sequence[str] | None = None) -> int:
+    """``huygens-rig repair BAG``: 0 when repaired, 1 for a bag problem, 2 for bad arguments."""
+    parser = argparse.ArgumentParser(
+        prog="huygens-rig repair",
+        description="Recover a bag whose recorder was killed (like `ros2 bag reindex`): keep "
+        "every message up to the first damaged record and rebuild the index and metadata.yaml.",
+    )
+    parser.add_argument("bag", help="rosbag2 directory (or .mcap file)")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse has printed its usage line already
+        return int(exc.code) if isinstance(exc.code, int) else 2
+    try:
+        result = repair(args.bag)
+    except BagError as exc:
+        print(f"huygens-rig repair: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    span = ""
+    if result["start_ns"] is not None:
+        span = f", t = {result['start_ns'] / 1e9:.3f} .. {result['end_ns'] / 1e9:.3f} s"
+    state = "was complete" if result["complete"] else f"stopped: {result['stopped']}"
+    print(
+        f"{result['path']}: {result['messages']} messages on {len(result['topics'])} topics"
+        f"{span}; {state}; {result['bytes_dropped']} bytes dropped"
+    )
+    for topic, count in result["topics"].items():
+        print(f"  {topic:<34} {count:>9}")
+    return 0
+
+
+__all__ = ["main", "repair"]

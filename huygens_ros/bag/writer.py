@@ -334,7 +334,9 @@ class McapFileWriter:
         group(Opcode.CHUNK_INDEX, iter(lambda: self._spill.read(_COPY_BLOCK), b""))
         group(Opcode.METADATA_INDEX, (_record(m) for m in self._metadata_indexes))
         summary_offset_start = self._pos
-        group(0, (_record(o) for o in offsets))
+        for blob in [_record(o) for o in offsets]:
+            crc = zlib.crc32(blob, crc)
+            self._emit(blob)
         footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start)
         crc = zlib.crc32(footer_head, crc)
         self._emit(_record(Footer(summary_start, summary_offset_start, crc)))

@@ -27,9 +27,10 @@ from std_msgs.msg import (
     String,
 )
 
-from huygens_ros import __version__, convert, topics
+from huygens_ros import convert, topics
 from huygens_ros.analysis import Analyzer
 from huygens_ros.lockstep import DONE, RETIRED, RUNNING, Status
+from huygens_ros.sequencer import CROSSING, Sequencer
 from huygens_ros.nodes.common import clock_names, flush_publishers, param, require, run_node
 
 TYPES = {
@@ -51,6 +52,9 @@ class AnalyzerNode(Node):
         self.record = str(param(self, "record", ""))
         self.summary_path = str(param(self, "summary_file", ""))
         self.with_photogate = bool(param(self, "with_photogate", True))
+        # Live, a slow photogate must hold the clocks back; in playback its statuses are
+        # only as dense as they were recorded, and the player is the only producer.
+        self.photogate_paces = bool(param(self, "photogate_paces", True))
         lease = float(param(self, "peer_lease", 1.0))
         self.lead = float(param(self, "flow_lead", 100.0))
         self.run_info = str(param(self, "run_info", "{}"))
@@ -93,6 +97,7 @@ class AnalyzerNode(Node):
                                          liveliness=self._lost_cb(k)))
             self.create_subscription(Float64MultiArray, topics.motion(name), self._motion_cb(k),
                                      data, raw=True)
+        self.order = Sequencer(n, gated=self.with_photogate)
         self.acked = -math.inf
         self.started = time.monotonic()
         self._next_progress = self.started + 2.0
@@ -102,7 +107,6 @@ class AnalyzerNode(Node):
         from huygens_ros.bag.writer import BagWriter
 
         info = json.loads(self.run_info)
-        info.setdefault("package_version", __version__)
         self.bag = BagWriter(Path(self.record), metadata=info)
         for topic, msgtype in self.types.items():
             self.bag.add_topic(topic, msgtype, qos=topics.qos_record(topic, lease))
@@ -129,7 +133,15 @@ class AnalyzerNode(Node):
         self._write(topics.CROSSINGS, stamp, raw)
         self.crossings += 1
         if name in self.names:
-            self._emit(self.analysis.add_crossing(name, stamp / 1e9))
+            self.order.crossing(self.names.index(name), stamp / 1e9)
+            self._advance()
+
+    def _advance(self) -> None:
+        for t, kind, k, how in self.order.ready():
+            if kind == CROSSING:
+                self._emit(self.analysis.add_crossing(self.names[k], t))
+            else:
+                self._emit(self.analysis.clock_stopped(self.names[k], t, how=how))
 
     def _emit(self, outputs: list) -> None:  # noqa: ANN001
         for out in outputs:
@@ -150,6 +162,8 @@ class AnalyzerNode(Node):
         msg = _deserialize(raw, Int64MultiArray)
         self.gate = list(msg.data)
         self._write(topics.PHOTOGATE_STATUS, int(self.gate[2]), raw)
+        self.order.gate(self.gate[2] / 1e9, self.gate[3:], done=self.gate[0] == 2)
+        self._advance()
 
     def _status_cb(self, k: int):  # noqa: ANN202
         n = len(self.names)
@@ -160,7 +174,8 @@ class AnalyzerNode(Node):
             self.status[k] = s
             self._write(topics.lockstep(self.names[k]), s.time, raw)
             if s.state == RETIRED and (before is None or before.state == RUNNING):
-                self._emit(self.analysis.clock_stopped(self.names[k], s.time / 1e9, how="stopped"))
+                self.order.stop(k, s.time / 1e9, "stopped")
+                self._advance()
 
         return cb
 
@@ -170,7 +185,8 @@ class AnalyzerNode(Node):
             if info.alive_count == 0 and not self.lost[k] and (s is None or s.state != DONE):
                 self.lost[k] = True
                 self.get_logger().warning(f"lost {self.names[k]} at t = {self.motion_t[k]:.3f} s")
-                self._emit(self.analysis.clock_stopped(self.names[k], self.motion_t[k], how="lost"))
+                self.order.stop(k, self.motion_t[k], "lost")
+                self._advance()
 
         return cb
 
@@ -187,10 +203,8 @@ class AnalyzerNode(Node):
         live = [self.motion_t[k] for k, s in enumerate(self.status)
                 if not self.lost[k] and (s is None or s.state == RUNNING)]
         mark = min(live) if live else max(self.motion_t)
-        if self.with_photogate and self.gate is not None:
-            mark = min(mark, self.gate[2] / 1e9)
-        elif self.with_photogate:
-            mark = 0.0
+        if self.with_photogate and self.photogate_paces:
+            mark = min(mark, self.gate[2] / 1e9) if self.gate is not None else 0.0
         return mark
 
     def tick(self) -> None:
@@ -220,7 +234,8 @@ class AnalyzerNode(Node):
             if self.impacts[k] < s.kicks or self.motion[k] < s.motion:
                 return False
         if self.with_photogate:
-            return self.gate is not None and self.gate[0] == 2 and self.crossings >= self.gate[1]
+            done = self.gate is not None and self.gate[0] == 2 and self.crossings >= self.gate[1]
+            return done and self.order.pending == 0
         return True
 
     def finish(self) -> dict:

@@ -51,7 +51,8 @@ class PhotogateNode(Node):
         self.pub = self.create_publisher(Header, topics.CROSSINGS, topics.data_qos())
         self.pub_status = self.create_publisher(
             Int64MultiArray, topics.PHOTOGATE_STATUS, topics.status_qos(lease))
-        self._queue: list[Header] = []
+        self._queue: list[tuple[int, Header]] = []
+        self.sent = [0] * n
         for k, name in enumerate(self.names):
             self.create_subscription(Float64MultiArray, topics.motion(name), self._motion_cb(k),
                                      topics.data_qos())
@@ -78,7 +79,7 @@ class PhotogateNode(Node):
             t += self.sigma * float(self.rngs[k].standard_normal())
         if self.resolution > 0.0:
             t = math.floor(t / self.resolution) * self.resolution
-        self._queue.append(convert.crossing_msg(max(0, convert.ns_round(t)), self.names[k]))
+        self._queue.append((k, convert.crossing_msg(max(0, convert.ns_round(t)), self.names[k])))
 
     def _status_cb(self, k: int):  # noqa: ANN202
         n = len(self.names)
@@ -98,8 +99,9 @@ class PhotogateNode(Node):
 
     def flush(self) -> None:
         if self._queue and (not self.with_analyzer or self.pub.get_subscription_count() > 0):
-            for msg in self._queue:
+            for k, msg in self._queue:
                 self.pub.publish(msg)
+                self.sent[k] += 1
             self.crossings += len(self._queue)
             self._queue.clear()
 
@@ -114,11 +116,13 @@ class PhotogateNode(Node):
 
     def report(self, final: bool = False) -> None:
         """Progress for the analyzer's flow control: sim time fully processed, crossings."""
-        live = [self.last_t[k] for k, s in enumerate(self.status)
-                if not self.lost[k] and (s is None or s.state == RUNNING)]
+        # A stopped clock still counts until its last announced motion is processed.
+        live = [self.last_t[k] for k, s in enumerate(self.status) if not self.lost[k] and (
+            s is None or s.state == RUNNING or self.motion_in[k] < s.motion)]
         mark = min(live) if live else max(self.last_t)
         self.pub_status.publish(Int64MultiArray(data=[
-            DONE_GATE if final else RUNNING_GATE, self.crossings, convert.ns_ceil(mark)]))
+            DONE_GATE if final else RUNNING_GATE, self.crossings, convert.ns_ceil(mark),
+            *self.sent]))
 
 
 def loop(node: PhotogateNode, executor) -> int:  # noqa: ANN001

@@ -19,8 +19,10 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from huygens_ros.bag import BagWriter, open_bag, repair
+from huygens_ros.bag import BagWriter, open_bag
 from huygens_ros.bag import writer as writer_module
+from huygens_ros.bag.repair import main as repair_main
+from huygens_ros.bag.repair import repair
 from huygens_ros.errors import BagError
 
 REPO = Path(__file__).resolve().parents[2]
@@ -132,7 +134,9 @@ def test_sigkill_loses_at_most_the_last_simulated_second(tmp_path: Path) -> None
     try:
         ready, _, _ = select.select([child.stdout], [], [], 30)
         assert ready, "child writer did not reach the kill point in 30 s"
-        written = int(child.stdout.readline())
+        line = child.stdout.readline()
+        assert line, f"child writer died: {child.stderr.read()}"  # EOF: it has exited
+        written = int(line)
     finally:
         kill(child)
     assert written == stop_ns // namespace["STEP_NS"] + 1
@@ -269,3 +273,22 @@ def test_repair_of_what_is_not_a_bag(tmp_path: Path) -> None:
     (tmp_path / "empty").mkdir()
     with pytest.raises(BagError, match="expected one .mcap"):
         repair(tmp_path / "empty")
+
+
+def test_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import huygens_ros.bag
+
+    # `huygens-rig repair` reaches main() through the package attribute.
+    assert huygens_ros.bag.repair.main is repair_main
+    _good_bag(tmp_path / "cli", 80)
+    mcap = tmp_path / "cli" / "cli_0.mcap"
+    os.truncate(mcap, mcap.stat().st_size - 300)
+    assert repair_main([str(tmp_path / "cli")]) == 0
+    out = capsys.readouterr().out
+    assert "80 messages on 4 topics" in out and "/wall/impacts" in out
+    assert repair_main([str(tmp_path / "cli"), "--json"]) == 0
+    assert '"complete": true' in capsys.readouterr().out
+    assert repair_main([str(tmp_path / "nothing")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "does not exist" in err
+    assert repair_main([]) == 2

@@ -31,7 +31,8 @@ from std_msgs.msg import (
     String,
 )
 
-from huygens_ros.bag import BagWriter, open_bag, repair, schemas
+from huygens_ros.bag import BagWriter, open_bag, schemas
+from huygens_ros.bag.repair import repair
 from huygens_ros.bag.writer import PACKAGE_VERSION_KEY
 from huygens_ros.errors import BagError
 
