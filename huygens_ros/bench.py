@@ -38,7 +38,7 @@ def _pong() -> None:
     try:
         while rclpy.ok():
             ex.spin_once(timeout_sec=0.1)
-    except Exception:  # noqa: BLE001  (ended by the benchmark's SIGINT)
+    except (Exception, KeyboardInterrupt):  # noqa: BLE001  (ended by the benchmark's SIGINT)
         pass
 
 

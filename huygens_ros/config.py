@@ -56,7 +56,8 @@ def load(path: Path | None, clocks: int) -> dict[str, dict[str, object]]:
                 f"config file {path}: unknown section '{node}' (expected clock_1..clock_{clocks}, "
                 "photogate, analyzer or /**)")
         if not isinstance(section, dict) or set(section) != {"ros__parameters"}:
-            raise ConfigError(f"config file {path}: section '{node}' must hold only ros__parameters")
+            raise ConfigError(
+                f"config file {path}: section '{node}' must hold only ros__parameters")
         values = section["ros__parameters"] or {}
         if not isinstance(values, dict):
             raise ConfigError(f"config file {path}: '{node}.ros__parameters' must be a mapping")

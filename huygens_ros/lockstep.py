@@ -169,8 +169,8 @@ class ClockProcess:
     @property
     def ready(self) -> bool:
         """All peers have spoken once (or are gone): the run can start."""
-        return all(s is not None or g for j, (s, g) in enumerate(zip(self.status, self.gone))
-                   if j != self.i)
+        pairs = zip(self.status, self.gone, strict=True)
+        return all(s is not None or g for j, (s, g) in enumerate(pairs) if j != self.i)
 
     @property
     def done(self) -> bool:
@@ -262,11 +262,11 @@ class ClockProcess:
                 self.end = self.periods * self.reference_period
             self._dirty = True
         status = None
-        if self._dirty and (kicks or moved or not self._status_in_flight()):
+        if self._dirty and (kicks or moved or not self.status_in_flight()):
             status, self._dirty = self.make_status(), False
         return kicks, motion, status
 
-    def _status_in_flight(self) -> bool:
+    def status_in_flight(self) -> bool:
         """A peer's impact came before its status: that status is on its way, and my
         answer can wait for it (it saves a status message per kick)."""
         return any(not self.gone[j] and s is not None and self.seen[j] > s.kicks

@@ -58,11 +58,13 @@ class Processes:
         self.env = {**env, "PATH": path, "PYTHONUNBUFFERED": "1"}
         self.nodes: list[Node] = []
 
-    def start(self, exe: str, name: str, params_file: Path, *extra: str) -> Node:
+    def start(self, exe: str, name: str, params_file: Path, *extra: str,
+              nice: int = 0) -> Node:
         cmd = [*executable(exe), "--ros-args", "-r", f"__node:={name}",
                "--params-file", str(params_file), *extra]
         proc = subprocess.Popen(cmd, env=self.env, start_new_session=True,
-                                stdin=subprocess.DEVNULL)
+                                stdin=subprocess.DEVNULL,
+                                preexec_fn=(lambda: os.nice(nice)) if nice else None)
         node = Node(name, proc)
         self.nodes.append(node)
         return node

@@ -170,7 +170,9 @@ def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: li
                   "ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise)", file=sys.stderr)
         try:
             for name in order:
-                procs.start(exes[name], name, params)
+                # Clocks wait on each other every kick; the consumers only need throughput
+                # (flow control bounds their lag), so they yield the cores to the clocks.
+                procs.start(exes[name], name, params, nice=0 if exes[name] == "clock" else 5)
             code = _supervise(procs, watch, lambda: interrupted)
             if not interrupted:
                 procs.wait_all(timeout=10.0)  # the others finish on their own after the run

@@ -42,7 +42,9 @@ class Sequencer:
         heapq.heappush(self._heap, (t, kind, clock, self._seq, how))
 
     def _complete(self) -> bool:
-        return self.sent is not None and all(r >= s for r, s in zip(self.received, self.sent))
+        if self.sent is None:
+            return False
+        return all(r >= s for r, s in zip(self.received, self.sent, strict=False))
 
     def ready(self) -> Iterator[tuple[float, int, int, str]]:
         """(t, kind, clock, how) of every input that can no longer be overtaken."""

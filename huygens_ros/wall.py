@@ -106,7 +106,8 @@ class Wall:
         alpha, delay = self._alpha, self._delay
         for j in range(len(self.pendulums)):
             if j != i and alpha[j][i] != 0.0:
-                heapq.heappush(self.pending[j], (arrival_time(stamp, delay[j][i]), i, -alpha[j][i]))
+                arrival = arrival_time(stamp, delay[j][i])
+                heapq.heappush(self.pending[j], (arrival, i, -alpha[j][i]))
         stop = self.params[i].stop_at_period
         if stop and self.kick_count[i] == stop:
             p.hold() if self.params[i].stop_mode == "hold" else p.run_down()

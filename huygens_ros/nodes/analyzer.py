@@ -30,8 +30,8 @@ from std_msgs.msg import (
 from huygens_ros import convert, topics
 from huygens_ros.analysis import Analyzer
 from huygens_ros.lockstep import DONE, RETIRED, RUNNING, Status
+from huygens_ros.nodes.common import clock_names, flush_publishers, param, require, run_node, spin
 from huygens_ros.sequencer import CROSSING, Sequencer
-from huygens_ros.nodes.common import clock_names, flush_publishers, param, require, run_node
 
 TYPES = {
     "std_msgs/msg/Header": Header, "std_msgs/msg/Int64MultiArray": Int64MultiArray,
@@ -99,6 +99,7 @@ class AnalyzerNode(Node):
                                      data, raw=True)
         self.order = Sequencer(n, gated=self.with_photogate)
         self.acked = -math.inf
+        self._moved = True  # motion or photogate progress since the last tick
         self.started = time.monotonic()
         self._next_progress = self.started + 2.0
 
@@ -161,6 +162,7 @@ class AnalyzerNode(Node):
     def on_gate(self, raw: bytes) -> None:
         msg = _deserialize(raw, Int64MultiArray)
         self.gate = list(msg.data)
+        self._moved = True
         self._write(topics.PHOTOGATE_STATUS, int(self.gate[2]), raw)
         self.order.gate(self.gate[2] / 1e9, self.gate[3:], done=self.gate[0] == 2)
         self._advance()
@@ -194,6 +196,7 @@ class AnalyzerNode(Node):
         def cb(raw: bytes) -> None:
             self.motion[k] += 1
             self.motion_t[k] = convert.parse_motion_end_cdr(raw)
+            self._moved = True
             self._write(topics.motion(self.names[k]), convert.ns_ceil(self.motion_t[k]), raw)
 
         return cb
@@ -208,14 +211,18 @@ class AnalyzerNode(Node):
         return mark
 
     def tick(self) -> None:
-        mark = self.watermark()
-        if mark >= self.acked + self.lead / 4:
-            self.acked = mark
-            self._publish(topics.ACK, convert.int_msg(convert.ns_ceil(mark)), convert.ns_ceil(mark))
         now = time.monotonic()
         if now >= self._next_progress:
             self._next_progress = now + 2.0
             self.get_logger().info(self.progress(now))
+        if not self._moved:
+            return
+        self._moved = False
+        mark = self.watermark()
+        if mark >= self.acked + self.lead / 4:
+            self.acked = mark
+            ns = convert.ns_ceil(mark)
+            self._publish(topics.ACK, convert.int_msg(ns), ns)
 
     def progress(self, now: float) -> str:
         sim = max(self.motion_t)
@@ -261,7 +268,7 @@ def _deserialize(raw: bytes, cls: type):  # noqa: ANN202
 
 def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
     while not node.finished():
-        executor.spin_once(timeout_sec=0.05)
+        spin(executor, node, 0.05)
         node.tick()
     summary = node.finish()
     text = json.dumps(summary, indent=2)

@@ -21,6 +21,7 @@ from huygens_ros.nodes.common import (
     param,
     require,
     run_node,
+    spin,
 )
 from huygens_ros.params import SOUND_SPEED_ALUMINIUM, ClockParams
 from huygens_ros.pendulum import INF
@@ -75,7 +76,7 @@ class ClockNode(Node):
         if positions == [0.0]:
             positions = [0.0] * n
         if len(positions) != n or not all(math.isfinite(x) for x in positions):
-            raise ParameterError("positions", positions, f"{n} finite positions along the wall (m)")
+            raise ParameterError("positions", positions, f"{n} finite positions on the wall (m)")
         delay = [[abs(a - b) / sound for b in positions] for a in positions]
         check_delays(delay)
         if self.periods and reference <= 0.0:
@@ -97,12 +98,14 @@ class ClockNode(Node):
             self.pub_impact: n - 1 + a, self.pub_status: n - 1 + g + a,
             self.pub_motion: g + a, self.pub_clock: a,
         }
-        self.create_subscription(Header, topics.IMPACTS, self.on_impact, data)
+        # Raw: the stamps are read straight from the CDR bytes (see convert), on the
+        # critical path of every kick.
+        self.create_subscription(Header, topics.IMPACTS, self.on_impact, data, raw=True)
         for j, name in enumerate(self.names):
             if j == self.me:
                 continue
             self.create_subscription(
-                Int64MultiArray, topics.lockstep(name), self._status_cb(), status,
+                Int64MultiArray, topics.lockstep(name), self._status_cb(), status, raw=True,
                 event_callbacks=SubscriptionEventCallbacks(liveliness=self._liveliness_cb(j)),
             )
         self.ack = -INF if with_analyzer else INF
@@ -113,18 +116,18 @@ class ClockNode(Node):
         self.callbacks = 0
 
     # -- callbacks: only hand values to the protocol ----------------------------------------
-    def on_impact(self, msg: Header) -> None:
+    def on_impact(self, raw: bytes) -> None:
         self.callbacks += 1
-        name, stamp = convert.header_from(msg)
+        name, stamp = convert.parse_header_cdr(raw)
         if name in self.names:
             self.proc.on_impact(self.names.index(name), stamp)
 
     def _status_cb(self):  # noqa: ANN202
         n = len(self.names)
 
-        def cb(msg: Int64MultiArray) -> None:
+        def cb(raw: bytes) -> None:
             self.callbacks += 1
-            self.proc.on_status(convert.status_from(msg, n))
+            self.proc.on_status(convert.parse_status_cdr(raw, n))
 
         return cb
 
@@ -178,7 +181,7 @@ def loop(node: ClockNode, executor) -> int:  # noqa: ANN001
     deadline = time.monotonic() + node.startup_timeout
     log = node.get_logger()
     while not node.listeners_ready():
-        executor.spin_once(timeout_sec=0.01)
+        spin(executor, node, 0.01)
         if time.monotonic() > deadline:
             log.error("listeners did not appear: " + ", ".join(
                 f"{p.topic_name} has {p.get_subscription_count()}/{k}"
@@ -186,7 +189,7 @@ def loop(node: ClockNode, executor) -> int:  # noqa: ANN001
             return 3
     node.pub_status.publish(convert.status_msg(node.proc.make_status()))
     while not node.proc.ready:
-        executor.spin_once(timeout_sec=0.01)
+        spin(executor, node, 0.01)
         if time.monotonic() > deadline:
             missing = [node.names[j] for j, s in enumerate(node.proc.status)
                        if s is None and j != node.me]

@@ -52,13 +52,21 @@ def make_executor() -> SingleThreadedExecutor:
     return SingleThreadedExecutor()
 
 
+def spin(executor, node: Node, timeout: float) -> None:  # noqa: ANN001
+    """One spin_once that ends the loop on Ctrl-C: the events executor just returns
+    once the context is shut down, and a loop waiting on a condition would spin forever."""
+    if not node.context.ok():
+        raise ExternalShutdownException()
+    executor.spin_once(timeout_sec=timeout)
+
+
 def drain(executor, node: Node, timeout: float) -> None:  # noqa: ANN001
     """Wait up to `timeout` for a callback, then take every one already waiting.
 
     A peer publishes its impact and its status back to back; taking both before the
     protocol runs saves a status message per kick.
     """
-    executor.spin_once(timeout_sec=timeout)
+    spin(executor, node, timeout)
     for _ in range(64):
         before = node.callbacks
         executor.spin_once(timeout_sec=0.0)

@@ -19,7 +19,7 @@ from std_msgs.msg import Float64MultiArray, Header, Int64MultiArray
 from huygens_ros import convert, topics
 from huygens_ros.lockstep import DONE, RUNNING, Status
 from huygens_ros.motion import rising_crossings
-from huygens_ros.nodes.common import clock_names, flush_publishers, param, require, run_node
+from huygens_ros.nodes.common import clock_names, flush_publishers, param, require, run_node, spin
 
 RUNNING_GATE, DONE_GATE = 0, 2
 
@@ -58,7 +58,7 @@ class PhotogateNode(Node):
                                      topics.data_qos())
             self.create_subscription(
                 Int64MultiArray, topics.lockstep(name), self._status_cb(k),
-                topics.status_qos(lease),
+                topics.status_qos(lease), raw=True,
                 event_callbacks=SubscriptionEventCallbacks(liveliness=self._lost_cb(k)))
         self.done = False
         self._next_report = 0.0
@@ -84,8 +84,8 @@ class PhotogateNode(Node):
     def _status_cb(self, k: int):  # noqa: ANN202
         n = len(self.names)
 
-        def cb(msg: Int64MultiArray) -> None:
-            self.status[k] = convert.status_from(msg, n)
+        def cb(raw: bytes) -> None:
+            self.status[k] = convert.parse_status_cdr(raw, n)
 
         return cb
 
@@ -127,7 +127,7 @@ class PhotogateNode(Node):
 
 def loop(node: PhotogateNode, executor) -> int:  # noqa: ANN001
     while not node.finished():
-        executor.spin_once(timeout_sec=0.05)
+        spin(executor, node, 0.05)
         node.flush()
         now = time.monotonic()
         if now >= node._next_report:

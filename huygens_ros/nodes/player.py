@@ -26,7 +26,7 @@ from std_msgs.msg import Int64
 
 from huygens_ros import topics
 from huygens_ros.bag.reader import open_bag
-from huygens_ros.nodes.common import flush_publishers, param, require, run_node
+from huygens_ros.nodes.common import flush_publishers, param, require, run_node, spin
 from huygens_ros.pendulum import INF
 
 _POLICIES = {
@@ -78,7 +78,8 @@ class PlayerNode(Node):
                 ">= 0 (0 = as fast as possible)")
         require("start_offset", offset, offset >= 0.0, ">= 0 s")
         unknown = [t for t in wanted if t not in self.bag.topics]
-        require("topics", unknown, not unknown, f"topics of the bag ({', '.join(self.bag.topics)})")
+        require("topics", unknown, not unknown,
+                f"topics of the bag ({', '.join(self.bag.topics)})")
         names = wanted or list(self.bag.topics)
         if self.with_analyzer:
             # The analyzer makes its own outputs again; replaying them would double them.
@@ -106,7 +107,7 @@ class PlayerNode(Node):
 def loop(node: PlayerNode, executor) -> int:  # noqa: ANN001
     deadline = time.monotonic() + node.startup_timeout
     while not node.ready():
-        executor.spin_once(timeout_sec=0.01)
+        spin(executor, node, 0.01)
         if time.monotonic() > deadline:
             node.get_logger().error("the analyzer never subscribed")
             return 3
@@ -115,15 +116,15 @@ def loop(node: PlayerNode, executor) -> int:  # noqa: ANN001
         for topic, _type, t_ns, raw in node.bag.messages(node.names, start_ns=node.start_ns):
             t = t_ns / 1e9
             while t > node.ack + node.lead:
-                executor.spin_once(timeout_sec=0.05)
+                spin(executor, node, 0.05)
             if node.rate > 0.0:
                 due = wall0 + (t_ns - node.start_ns) / 1e9 / node.rate
                 while (wait := due - time.monotonic()) > 0:
-                    executor.spin_once(timeout_sec=min(wait, 0.05))
+                    spin(executor, node, min(wait, 0.05))
             node.pubs[topic].publish(raw)
             node.published += 1
             if node.published % 64 == 0:
-                executor.spin_once(timeout_sec=0.0)
+                spin(executor, node, 0.0)
         if not node.loop:
             break
     flush_publishers(node.pubs.values(), seconds=5.0)

@@ -68,7 +68,8 @@ class Rig:
         except subprocess.TimeoutExpired:
             self.proc.send_signal(signal.SIGINT)
             self.proc.wait(timeout=30)
-            raise AssertionError(f"rig did not finish within {timeout} s:\n{self.text[-3000:]}")
+            raise AssertionError(
+                f"rig did not finish within {timeout} s:\n{self.text[-3000:]}") from None
 
     def children(self) -> dict[str, int]:
         """node name -> pid of the rig's node processes."""

@@ -86,7 +86,7 @@ def test_both_readers_agree_on_every_message(recorded: Path) -> None:
     # rosbags decodes our CDR to the same values rclpy does.
     with AnyReader([bag_dir]) as reader:
         conns = [c for c in reader.connections if c.topic == topics.IMPACTS]
-        for c, ts, raw in reader.messages(connections=conns):
+        for c, _ts, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, c.msgtype)
             assert (msg.frame_id, msg.stamp.sec * 10**9 + msg.stamp.nanosec) == \
                 convert.parse_header_cdr(raw)
@@ -163,6 +163,11 @@ def test_shipped_example_bag_is_remade_exactly(tmp_path: Path) -> None:
     r = rig(*info["args"], "--record", str(tmp_path / "again"), timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     keep = sorted(topics.deterministic_topics(["clock_1", "clock_2"]))
-    a = [(t, ts, raw) for t, _, ts, raw in open_bag(shipped).messages(keep)]
-    b = [(t, ts, raw) for t, _, ts, raw in open_bag(tmp_path / "again").messages(keep)]
+
+    def decoded(path: Path) -> list:
+        # Values, not bytes: rclpy leaves CDR alignment padding uninitialised.
+        bag = open_bag(path)
+        return [(t, ts, bag.deserialize(tp, raw)) for t, tp, ts, raw in bag.messages(keep)]
+
+    a, b = decoded(shipped), decoded(tmp_path / "again")
     assert len(a) > 1000 and a == b

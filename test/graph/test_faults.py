@@ -52,7 +52,8 @@ def test_killed_clock_does_not_freeze_the_other(rigs, tmp_path: Path) -> None:
     assert code != 0  # a node died: the launcher says so
     assert "clock_2 (signal 9)" in rig.text
     for pid in pids.values():
-        assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text()
+        status = Path(f"/proc/{pid}/status")
+        assert not status.exists() or "zombie" in status.read_text()
 
 
 def test_bad_parameter_in_config_names_it(tmp_path: Path) -> None:

@@ -80,7 +80,8 @@ def test_two_runs_at_once_are_deterministic_and_isolated(rigs, tmp_path: Path) -
     assert runs[0].domain != runs[1].domain
     a, b = bag_impacts(tmp_path / "a"), bag_impacts(tmp_path / "b")
     assert a == b == core_impacts(1.5e-4, 800, noise=0.093, seed=7)
-    crossings = [[raw for *_, raw in open_bag(tmp_path / n).messages(["/photogate/crossings"])]
+    crossings = [[convert.parse_header_cdr(raw)
+                  for *_, raw in open_bag(tmp_path / n).messages(["/photogate/crossings"])]
                  for n in ("a", "b")]
     assert crossings[0] == crossings[1] and len(crossings[0]) > 1500
     # Another seed is another run.
