@@ -71,6 +71,8 @@ def load(path: Path | None, clocks: int) -> dict[str, dict[str, object]]:
 
 
 def _known(node: str) -> dict[str, type] | None:
+    if node == WILDCARD:
+        return {**ANALYZER_PARAMS, **PHOTOGATE_PARAMS, **CLOCK_PARAMS}
     if node.startswith("clock_"):
         return CLOCK_PARAMS
     return {"photogate": PHOTOGATE_PARAMS, "analyzer": ANALYZER_PARAMS}.get(node)

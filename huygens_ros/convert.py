@@ -63,8 +63,9 @@ def parse_header_cdr(raw: bytes) -> tuple[str, int]:
 def parse_status_cdr(raw: bytes, n: int) -> Status:
     """A serialized lockstep status without rclpy: its numbers end the CDR buffer."""
     k = 7 + n
-    if len(raw) < 8 * k + 4:
-        raise ValueError(f"lockstep status of {len(raw)} bytes is too short for {n} clocks")
+    # encapsulation, empty layout (dim count, data_offset), then the data's length
+    if len(raw) < 8 * k + 16 or struct.unpack_from("<I", raw, 12)[0] != k:
+        raise ValueError(f"lockstep status of {len(raw)} bytes does not hold {k} numbers")
     return Status.decode(struct.unpack_from(f"<{k}q", raw, len(raw) - 8 * k), n)
 
 

@@ -125,6 +125,7 @@ class ClockProcess:
         self.reference_period = float(reference_period)
         self.pending: list[tuple[float, int, float]] = []
         self.seen = [0] * n
+        self.last_kick = [-INF] * n  # stamp of the latest impact heard from each clock
         self.status: list[Status | None] = [None] * n
         self.gone = [False] * n
         self.state = RUNNING
@@ -141,6 +142,7 @@ class ClockProcess:
         if sender == self.i or self.gone[sender]:
             return
         self.seen[sender] += 1
+        self.last_kick[sender] = stamp / 1e9
         if self.alpha[sender] != 0.0:
             heapq.heappush(
                 self.pending,
@@ -176,16 +178,24 @@ class ClockProcess:
     def done(self) -> bool:
         return self.state == DONE
 
-    @property
-    def leader(self) -> bool:
-        """The lowest-numbered clock still kicking publishes /clock."""
+    def leads_at(self, t: float) -> bool:
+        """Whether this clock's kick at t ticks /clock.
+
+        The lowest-numbered clock that has not stopped keeps /clock; when it stops (or
+        dies) the next one takes over, from after the last tick it could have sent, so
+        /clock never goes back.  A clock that merely finished the run hands nothing over.
+        """
         if self.state != RUNNING:
             return False
+        floor = -INF
         for j in range(self.i):
             s = self.status[j]
-            if not self.gone[j] and not (s is not None and s.state != RUNNING):
+            if not (self.gone[j] or (s is not None and s.state == RETIRED)):
                 return False
-        return True
+            if s is not None and self.seen[j] < s.kicks:
+                return False  # its last ticks are still on their way
+            floor = max(floor, self.last_kick[j])
+        return t > floor
 
     # -- safety ----------------------------------------------------------------------------
     def _bound(self, j: int) -> float:
@@ -204,6 +214,12 @@ class ClockProcess:
         return INF if s.promise == NEVER else arrival_time(s.promise, self.delay[j])
 
     def _safe(self, t: float, kick: bool, sender: int) -> bool:
+        if self.end is None and self.periods and self.i != 0 and not self.gone[0]:
+            # The run may end at clock 0's next kick; with delays its word of that comes
+            # late, so never go past it undelayed.
+            s0 = self.status[0]
+            if s0 is None or s0.promise == NEVER or t > s0.promise / 1e9:
+                return False
         # Every clock counts, coupled to me or not: it can knock one that knocks me.
         for j in range(self.n):
             if j != self.i:
@@ -216,8 +232,11 @@ class ClockProcess:
         if self.state != RUNNING:
             return NEVER
         k = self.pendulum.next_kick_time()
-        if self.pending:
-            k = min(k, self.pending[0][0])
+        if self.pending and self.pending[0][0] < k:
+            # A knock changes velocity, not position: no kick can come at its very instant,
+            # so the bound is strictly later.  Equal bounds would make clocks knocked at
+            # one instant wait on each other for ever.
+            return stamp_ns(self.pending[0][0]) + 1
         return NEVER if k == INF else stamp_ns(k)
 
     # -- the work --------------------------------------------------------------------------
@@ -245,7 +264,7 @@ class ClockProcess:
             if is_kick:
                 self._record(t)
                 p.kick()
-                kicks.append(Kick(stamp_ns(t), t, self.leader))
+                kicks.append(Kick(stamp_ns(t), t, self.leads_at(t)))
                 self._after_kick(t)
                 self._unsent_kicks += 1
                 if self._unsent_kicks >= self.motion_every or self.state != RUNNING:

@@ -26,8 +26,11 @@ def rising_crossings(arcs: Iterable[Arc], gate: float) -> list[float]:
     """
     out = []
     for t0, t1, c, q0, v0, w in arcs:
-        if v0 < 0.0 or t1 <= t0:
+        # A rising arc turns about the lower centre; from the lower turning point its v0 is
+        # R*cos(3pi/2), a rounding hair below zero, not a falling arc.
+        if t1 <= t0 or c > 0.0 or (c == 0.0 and v0 < 0.0):
             continue
+        v0 = max(v0, 0.0)
         x0 = w * (q0 - c)
         R = math.hypot(x0, v0)
         if R == 0.0:

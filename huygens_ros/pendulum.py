@@ -293,6 +293,8 @@ class Pendulum:
             b = _next_boundary(theta, noise)
             # The same closed form as _time_of: after the rotation at pi, from pi + noise.
             tb = tc + (b - theta) / w
+            if b == TWO_PI and self.driven:
+                tb = max(tb, t)  # a driven swing ends at its kick, however t was rounded
             centre = self.centre_of(theta)
             arcs.append((tc, min(tb, t), centre, centre + R * math.sin(theta) / w,
                          R * math.cos(theta), w))

@@ -37,6 +37,11 @@ def period(clock: str) -> str:
     return f"/analyzer/{clock}/period"
 
 
+def delay(clock: str) -> str:
+    """clock's delay behind clock_1; the paper's pair keeps the short name."""
+    return DELAY if clock == "clock_2" else f"/analyzer/{clock}/delay"
+
+
 def data_qos() -> QoSProfile:
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
@@ -82,6 +87,8 @@ def graph_topics(clocks: list[str]) -> dict[str, str]:
         t[lockstep(c)] = "std_msgs/msg/Int64MultiArray"
         t[motion(c)] = "std_msgs/msg/Float64MultiArray"
         t[period(c)] = "std_msgs/msg/Float64"
+        if c != "clock_1":
+            t[delay(c)] = "std_msgs/msg/Float64"
     return t
 
 
@@ -89,7 +96,7 @@ def deterministic_topics(clocks: list[str]) -> set[str]:
     """Topics whose content is fixed by the seed (not by the machine's timing)."""
     out = {IMPACTS, CROSSINGS, CLOCK, DELAY, LOCKED}
     for c in clocks:
-        out |= {motion(c), period(c)}
+        out |= {motion(c), period(c)} | ({delay(c)} if c != "clock_1" else set())
     return out
 
 

@@ -172,8 +172,6 @@ def test_a_wrong_type_is_named(tmp_path: Path, node: str, name: str, value: str)
     assert want.__name__ in message
 
 
-@pytest.mark.xfail(strict=True, reason="load() checks no types in the wildcard section "
-                   "(config.py:64-70: _known('/**') is None): omega: fast reaches the clocks")
 def test_a_wrong_type_in_the_wildcard_is_named(tmp_path: Path) -> None:
     bad(tmp_path, "/**:\n  ros__parameters:\n    omega: fast\n", "omega", "must be a")
 

@@ -124,9 +124,6 @@ def test_parse_status_cdr_refuses_a_short_buffer() -> None:
         convert.parse_status_cdr(raw, 2)
 
 
-@pytest.mark.xfail(strict=True, reason="parse_status_cdr reads the last 7+n numbers of any "
-                   "long enough buffer: a status of another clock count is misread instead "
-                   "of refused as status_from does (convert.py:66)")
 def test_parse_status_cdr_refuses_a_status_of_another_size() -> None:
     s = Status(1, 5, 2, 0, NO_END, 0, 7, (1, 2, 3))
     raw = serialize_message(convert.status_msg(s))

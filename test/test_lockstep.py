@@ -116,9 +116,6 @@ def test_identical_clocks_tie_exactly_and_equal_the_core() -> None:
         assert lockstep(clocks, wall, periods=200, order=order) == ref
 
 
-@pytest.mark.xfail(strict=True, raises=RuntimeError,
-                   reason="lockstep deadlock: 3+ clocks with zero delay, a knock reaching two "
-                          "lower-indexed clocks at one instant (lockstep.py _safe/_promise)")
 @pytest.mark.parametrize("detuned", [False, True])
 def test_three_clocks_without_delay_equal_the_core(detuned: bool) -> None:
     clocks = [ClockParams(omega=PAPER_OMEGA + (1e-3 * k if detuned else 0.0),
@@ -127,9 +124,6 @@ def test_three_clocks_without_delay_equal_the_core(detuned: bool) -> None:
     assert lockstep(clocks, wall, periods=20) == core_stamps(clocks, wall, periods=20)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="with delays a clock may kick after the run's end (clock 0's last "
-                          "kick) before it hears the end: _safe ignores the end (lockstep.py)")
 def test_no_clock_kicks_after_the_end_with_delays() -> None:
     clocks = [ClockParams(), ClockParams(initial_phase=1.0), ClockParams(initial_phase=-1e-3)]
     wall = WallParams.from_positions([0.0, 1.0, 3.0], PAPER_ALPHA)
@@ -150,9 +144,6 @@ def _exchange(procs: list[ClockProcess], i: int, out: list[list[int]]) -> None:
                 q.on_status(status)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="clock 0 held by its horizon (pacing) before its last kick lets a "
-                          "delayed peer kick past the run's end (lockstep.py _safe)")
 def test_pacing_the_first_clock_does_not_change_the_run() -> None:
     clocks = [ClockParams(), ClockParams(initial_phase=-0.01)]
     wall = WallParams.uniform(2, PAPER_ALPHA, delay=0.05)

@@ -156,16 +156,14 @@ def test_gates_off_centre_are_crossed_once_a_period(gate: float) -> None:
     one_per_period(rising_crossings(arcs, gate), kicks)
 
 
-@pytest.mark.xfail(strict=True, reason="rising_crossings skips rising arcs that start at the "
-                   "lower turning point: v0 = R cos(3pi/2) = -1.8e-16 R < 0 (motion.py:29)")
 @pytest.mark.parametrize("gate", [-2e-4, -0.01, -0.03])
 def test_gates_below_the_centre_are_crossed_once_a_period(gate: float) -> None:
     arcs, kicks = lone_run(ClockParams(), 30)
     one_per_period(rising_crossings(arcs, gate), kicks)
 
 
-@pytest.mark.xfail(strict=True, reason="arcs_to (pendulum.py:305) cuts a 1-ulp arc past the "
-                   "kick point of a driven clock; a gate at the kick point counts it twice")
+@pytest.mark.xfail(strict=True, reason="known limit: a gate exactly at the kick point "
+                   "(q = -mu/omega^2) is met at the end of one arc and the start of the next")
 def test_a_gate_at_the_kick_point_is_crossed_once_a_period() -> None:
     params = ClockParams(amplitude=0.3)
     arcs, kicks = lone_run(params, 40)

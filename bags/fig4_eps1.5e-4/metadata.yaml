@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_e60f9fe34d697f0939ad49d33158693c1277fbac0e2f04b7c2995dc21c89b422
-    message_count: 66
+    message_count: 59
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -182,7 +182,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_8cd1048c2f186b6bd9a92472dc1ce51723c0833a221e2b7aecfff111774f4b49
-    message_count: 61
+    message_count: 57
   - topic_metadata:
       name: /clock_1/lockstep
       type: std_msgs/msg/Int64MultiArray
@@ -204,7 +204,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_e60f9fe34d697f0939ad49d33158693c1277fbac0e2f04b7c2995dc21c89b422
-    message_count: 2015
+    message_count: 2016
   - topic_metadata:
       name: /clock_1/motion
       type: std_msgs/msg/Float64MultiArray
@@ -270,7 +270,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_e60f9fe34d697f0939ad49d33158693c1277fbac0e2f04b7c2995dc21c89b422
-    message_count: 2016
+    message_count: 2026
   - topic_metadata:
       name: /clock_2/motion
       type: std_msgs/msg/Float64MultiArray

@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_e60f9fe34d697f0939ad49d33158693c1277fbac0e2f04b7c2995dc21c89b422
-    message_count: 51
+    message_count: 47
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -204,7 +204,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_e60f9fe34d697f0939ad49d33158693c1277fbac0e2f04b7c2995dc21c89b422
-    message_count: 1020
+    message_count: 1021
   - topic_metadata:
       name: /clock_1/motion
       type: std_msgs/msg/Float64MultiArray
@@ -270,7 +270,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_e60f9fe34d697f0939ad49d33158693c1277fbac0e2f04b7c2995dc21c89b422
-    message_count: 1017
+    message_count: 1020
   - topic_metadata:
       name: /clock_2/motion
       type: std_msgs/msg/Float64MultiArray

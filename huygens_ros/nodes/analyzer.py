@@ -69,7 +69,6 @@ class AnalyzerNode(Node):
 
         data, status = topics.data_qos(), topics.status_qos(lease)
         self.pubs = {
-            topics.DELAY: self.create_publisher(Float64, topics.DELAY, data),
             topics.LOCKED: self.create_publisher(Bool, topics.LOCKED, topics.latched_qos()),
             topics.SUMMARY: self.create_publisher(String, topics.SUMMARY, topics.latched_qos()),
             topics.ACK: self.create_publisher(Int64, topics.ACK, topics.latched_qos()),
@@ -77,6 +76,9 @@ class AnalyzerNode(Node):
         for name in self.names:
             self.pubs[topics.period(name)] = self.create_publisher(
                 Float64, topics.period(name), data)
+            if name != self.names[0]:
+                self.pubs[topics.delay(name)] = self.create_publisher(
+                    Float64, topics.delay(name), data)
         self.status: list[Status | None] = [None] * n
         self.lost = [False] * n
         self.impacts = [0] * n
@@ -150,7 +152,7 @@ class AnalyzerNode(Node):
             if out.kind == "period":
                 self._publish(topics.period(out.clock), convert.float_msg(out.value), t_ns)
             elif out.kind == "delay":
-                self._publish(topics.DELAY, convert.float_msg(out.value), t_ns)
+                self._publish(topics.delay(out.clock), convert.float_msg(out.value), t_ns)
             elif out.kind == "locked":
                 self._publish(topics.LOCKED, convert.bool_msg(out.value), t_ns)
 

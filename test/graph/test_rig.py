@@ -32,7 +32,9 @@ def bag_impacts(bag: Path) -> dict[str, list[int]]:
 def test_paper_case_locks_and_matches_the_core(rigs, tmp_path: Path) -> None:
     cfg = pair_config(tmp_path / "c.yaml", 1.5e-4)
     periods = 1500
-    rig = rigs("run", "--config", str(cfg), "--periods", str(periods),
+    # Paced (200x real time, ~10 s) so the observer has joined long before the end; the
+    # pace changes no number (the graph is in lockstep whatever the timing).
+    rig = rigs("run", "--config", str(cfg), "--periods", str(periods), "--rate", "200",
                "--record", str(tmp_path / "bag"), "--summary", str(tmp_path / "s.json"))
     wait_for(lambda: rig.domain is not None, 20, "the rig to announce its domain")
     obs = Observer(rig.domain)
