@@ -22,8 +22,10 @@ demo: install
 		--record runs/demo/bag
 	$(BIN)/huygens-rig report runs/demo/bag --out runs/demo
 
+# pytest, not `python -m pytest`: the tests must import the installed package (with its
+# compiled kernel), not the source tree.
 test: install
-	$(BIN)/python -m pytest -q test
+	$(BIN)/pytest -q test
 
 lint: install
 	$(BIN)/ruff check huygens_ros test

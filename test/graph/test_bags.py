@@ -164,10 +164,12 @@ def test_shipped_example_bag_is_remade_exactly(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr[-2000:]
     keep = sorted(topics.deterministic_topics(["clock_1", "clock_2"]))
 
-    def decoded(path: Path) -> list:
-        # Values, not bytes: rclpy leaves CDR alignment padding uninitialised.
+    def decoded(path: Path) -> dict[str, list]:
+        # Values, not bytes: rclpy leaves CDR alignment padding uninitialised.  Topic by
+        # topic: messages of different topics at one log time may come in either order.
         bag = open_bag(path)
-        return [(t, ts, bag.deserialize(tp, raw)) for t, tp, ts, raw in bag.messages(keep)]
+        return {t: [(ts, bag.deserialize(tp, raw)) for _, tp, ts, raw in bag.messages([t])]
+                for t in keep}
 
     a, b = decoded(shipped), decoded(tmp_path / "again")
-    assert len(a) > 1000 and a == b
+    assert sum(map(len, a.values())) > 1000 and a == b
