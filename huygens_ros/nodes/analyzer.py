@@ -29,16 +29,10 @@ from std_msgs.msg import (
 
 from huygens_ros import convert, topics
 from huygens_ros.analysis import Analyzer
+from huygens_ros.errors import ParameterError
 from huygens_ros.lockstep import DONE, RETIRED, RUNNING, Status
 from huygens_ros.nodes.common import clock_names, flush_publishers, param, require, run_node, spin
 from huygens_ros.sequencer import CROSSING, Sequencer
-
-TYPES = {
-    "std_msgs/msg/Header": Header, "std_msgs/msg/Int64MultiArray": Int64MultiArray,
-    "std_msgs/msg/Float64MultiArray": Float64MultiArray, "std_msgs/msg/Float64": Float64,
-    "std_msgs/msg/Bool": Bool, "std_msgs/msg/String": String, "std_msgs/msg/Int64": Int64,
-    "rosgraph_msgs/msg/Clock": Clock,
-}
 
 
 class AnalyzerNode(Node):
@@ -58,7 +52,8 @@ class AnalyzerNode(Node):
         lease = float(param(self, "peer_lease", 1.0))
         self.lead = float(param(self, "flow_lead", 100.0))
         self.run_info = str(param(self, "run_info", "{}"))
-        predictions = json.loads(str(param(self, "predictions", "{}")))
+        predictions = _json_param("predictions", str(param(self, "predictions", "{}")))
+        _json_param("run_info", self.run_info)
         self.analysis = Analyzer(self.names, window=self.window, predictions=predictions)
         self.bag = None
         self.counts: dict[str, int] = {}
@@ -262,6 +257,16 @@ class AnalyzerNode(Node):
         if self.bag is not None:
             self.bag.close()
             self.bag = None
+
+
+def _json_param(name: str, text: str) -> dict:
+    try:
+        value = json.loads(text)
+    except ValueError:
+        value = None
+    if not isinstance(value, dict):
+        raise ParameterError(name, text[:60], "a JSON object")
+    return value
 
 
 def _deserialize(raw: bytes, cls: type):  # noqa: ANN202
