@@ -405,14 +405,15 @@ def _phase_figure(out: Path, clock: str, arcs: np.ndarray, cycles: int) -> Path:
     colours[:, 3] = alphas
     ax.add_collection(LineCollection(segments, colors=colours, linewidths=0.9))
     ax.autoscale_view()
-    # A kick (or a neighbour's impulse) is where the velocity jumps between two arcs.
+    # Kicks, knocks and the phase noise are where the state jumps between two arcs.
     before = _end_velocity(arcs[:-1])
     joined = np.abs(arcs[1:, 0] - arcs[:-1, 1]) <= 1e-9 * np.maximum(1.0, np.abs(arcs[1:, 0]))
     jump = joined & (np.abs(arcs[1:, 4] - before) > 1e-9 * w_ref)
     if jump.any():
         x = w_ref * arcs[1:, 3][jump]
         ax.vlines(x, before[jump], arcs[1:, 4][jump], color="tab:red", lw=1.5)
-        ax.plot(x, arcs[1:, 4][jump], "o", ms=2.5, color="tab:red", label="kick")
+        ax.plot(x, arcs[1:, 4][jump], "o", ms=2.5, color="tab:red",
+                label="kick, knock or phase noise")
         ax.legend(loc="upper right", fontsize=8)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel(r"$\omega\,q$ (rad/s)")

@@ -97,6 +97,7 @@ class AnalyzerNode(Node):
         self.order = Sequencer(n, gated=self.with_photogate)
         self.acked = -math.inf
         self._moved = True  # motion or photogate progress since the last tick
+        self.reported = False
         self.started = time.monotonic()
         self._next_progress = self.started + 2.0
 
@@ -242,8 +243,11 @@ class AnalyzerNode(Node):
             return done and self.order.pending == 0
         return True
 
-    def finish(self) -> dict:
+    def finish(self, *, complete: bool = True) -> dict:
+        """The summary: published, printed, written (atomically) where asked."""
+        self.reported = True
         summary = self.analysis.summary()
+        summary["complete"] = complete  # False: interrupted before the run's end
         summary["run"] = json.loads(self.run_info)
         # Protocol chatter (statuses, acks) depends on timing; the physics' topics do not.
         summary["messages"] = {t: c for t, c in sorted(self.counts.items())
@@ -251,9 +255,21 @@ class AnalyzerNode(Node):
         text = json.dumps(summary, sort_keys=False)
         end_ns = convert.ns_ceil(max(self.motion_t))
         self._publish(topics.SUMMARY, convert.string_msg(text), end_ns)
+        pretty = json.dumps(summary, indent=2)
+        print(pretty, flush=True)
+        targets = [Path(self.summary_path)] if self.summary_path else []
+        if self.record:
+            targets.append(Path(self.record) / "summary.json")
+        for path in targets:
+            tmp = path.with_suffix(path.suffix + ".tmp")
+            tmp.write_text(pretty + "\n")
+            tmp.replace(path)
         return summary
 
     def on_shutdown(self) -> None:
+        # Ctrl-C: what was analysed so far is still reported, and the bag is finalised.
+        if not self.reported:
+            self.finish(complete=False)
         if self.bag is not None:
             self.bag.close()
             self.bag = None
@@ -277,16 +293,7 @@ def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
     while not node.finished():
         spin(executor, node, 0.05)
         node.tick()
-    summary = node.finish()
-    text = json.dumps(summary, indent=2)
-    print(text, flush=True)
-    if node.summary_path:
-        path = Path(node.summary_path)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(text + "\n")
-        tmp.replace(path)
-    if node.record:
-        (Path(node.record) / "summary.json").write_text(text + "\n")
+    node.finish()
     flush_publishers(node.pubs.values(), seconds=1.0)
     return 0
 

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 
@@ -12,6 +14,7 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from huygens_ros.errors import HuygensError, ParameterError
 from huygens_ros.ros_env import ros_defaults
@@ -52,10 +55,21 @@ def make_executor() -> SingleThreadedExecutor:
     return SingleThreadedExecutor()
 
 
+_stop = threading.Event()
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    _stop.set()
+
+
 def spin(executor, node: Node, timeout: float) -> None:  # noqa: ANN001
-    """One spin_once that ends the loop on Ctrl-C: the events executor just returns
-    once the context is shut down, and a loop waiting on a condition would spin forever."""
-    if not node.context.ok():
+    """One spin_once that ends the loop on Ctrl-C or SIGTERM.
+
+    The signal only sets a flag: a KeyboardInterrupt raised inside a callback could stop
+    the bag writer half way through a chunk.  The loop sees the flag here, within one
+    timeout, and the node then shuts down in order.
+    """
+    if _stop.is_set() or not node.context.ok():
         raise ExternalShutdownException()
     executor.spin_once(timeout_sec=timeout)
 
@@ -95,7 +109,9 @@ def run_node(factory: Callable[[], Node], loop: Callable[[Node, object], int]) -
     Errors a user can cause (bad parameters) end the process with one line and code 2.
     """
     ros_defaults()
-    rclpy.init(args=sys.argv)
+    rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _on_signal)
     node = None
     code = 0
     try:
