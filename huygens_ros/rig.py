@@ -23,7 +23,7 @@ class UsageError(HuygensError):
     """Bad command-line arguments (exit code 2)."""
 
 
-def _positive_int(text: str) -> int:
+def _count(text: str) -> int:
     try:
         v = int(text)
     except ValueError:
@@ -56,11 +56,11 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="start the clocks, photogate and analyzer")
     run.add_argument("--config", type=Path, help="ROS 2 parameter file (sections per node)")
-    run.add_argument("--clocks", type=_positive_int, default=2)
-    run.add_argument("--periods", type=_positive_int, default=1000,
+    run.add_argument("--clocks", type=_count, default=2)
+    run.add_argument("--periods", type=_count, default=1000,
                      help="stop after clock_1 completes N periods (0 = until Ctrl-C)")
     run.add_argument("--record", type=Path, help="record an MCAP bag into this new directory")
-    run.add_argument("--seed", type=_positive_int, default=None, help="override every seed")
+    run.add_argument("--seed", type=_count, default=None, help="override every seed")
     run.add_argument("--summary", type=Path, help="also write the analyzer's summary here")
     _common(run)
     play = sub.add_parser("play", help="play a bag back (like `ros2 bag play`)")

@@ -153,12 +153,12 @@ class AnalyzerNode(Node):
                 self._publish(topics.LOCKED, convert.bool_msg(out.value), t_ns)
 
     def on_clock(self, raw: bytes) -> None:
-        msg = _deserialize(raw, Clock)
+        msg = deserialize_message(raw, Clock)
         self.clock_ns = convert.ns_of(msg.clock)
         self._write(topics.CLOCK, self.clock_ns, raw)
 
     def on_gate(self, raw: bytes) -> None:
-        msg = _deserialize(raw, Int64MultiArray)
+        msg = deserialize_message(raw, Int64MultiArray)
         self.gate = list(msg.data)
         self._moved = True
         self._write(topics.PHOTOGATE_STATUS, int(self.gate[2]), raw)
@@ -283,10 +283,6 @@ def _json_param(name: str, text: str) -> dict:
     if not isinstance(value, dict):
         raise ParameterError(name, text[:60], "a JSON object")
     return value
-
-
-def _deserialize(raw: bytes, cls: type):  # noqa: ANN202
-    return deserialize_message(raw, cls)
 
 
 def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
