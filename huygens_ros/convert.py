@@ -23,7 +23,7 @@ from std_msgs.msg import (
     String,
 )
 
-from huygens_ros.lockstep import Status
+from huygens_ros.lockstep import STATUS_HEAD, Status
 from huygens_ros.motion import ARC_FIELDS, Arc, flatten, unflatten
 from huygens_ros.wall import stamp_ns as ns_ceil  # noqa: F401  (re-exported: sim time -> ROS time)
 
@@ -62,7 +62,7 @@ def parse_header_cdr(raw: bytes) -> tuple[str, int]:
 
 def parse_status_cdr(raw: bytes, n: int) -> Status:
     """A serialized lockstep status without rclpy: its numbers end the CDR buffer."""
-    k = 7 + n
+    k = STATUS_HEAD + n
     # encapsulation, empty layout (dim count, data_offset), then the data's length
     if len(raw) < 8 * k + 16 or struct.unpack_from("<I", raw, 12)[0] != k:
         raise ValueError(f"lockstep status of {len(raw)} bytes does not hold {k} numbers")

@@ -14,10 +14,20 @@ Clock i trusts clock j's promise only if j has heard every impact that i has hea
 (j.seen >= i.seen) and i has every impact j published (i.seen[j] == j.kicks).  Then
 no unheard knock from j can reach i before promise_j + delay[i][j].  In a snapshot in
 which all statuses agree, the earliest pending event of the whole wall is always safe
-for its clock, so the graph never deadlocks, and with zero delay the clocks simply take
-turns: one message per kick when they alternate.  Ties follow the core's order: kicks
+for its clock, so the graph never deadlocks.  Ties follow the core's order: kicks
 before knocks, knocks by sender index.  Propagation delays must obey the triangle
 inequality (they are travel times along the wall).
+
+Most kicks need no status at all: an impact is itself a promise.  Between two kicks a
+free pendulum turns its phase through 2pi at rate omega, less the noise rotation at pi
+(capped at pi/2), so after a kick at t_j clock j cannot kick again before
+t_j + lookahead_j unless a knock reaches it first, and every knock that could is either
+an impact clock i has heard or one that would itself reach i in time (triangle
+inequality).  Clock i thus bounds j's next kick from the impacts alone.  With the clocks
+apart by more than a quarter period (a locked pair is near half a period) that bound
+already lets each take its next kick, so a status is sent only when a peer probably
+waits for it, when the clock's state changes, or when it has waited `quiet` wall time
+with nothing arriving (which keeps every blocked snapshot moving, as above).
 
 A clock that stops or finishes says so (it will never kick again) and drops out of the
 others' checks; a clock whose process dies is dropped when DDS liveliness says so.
@@ -27,20 +37,25 @@ This module is pure: the node only moves these values to and from messages.
 from __future__ import annotations
 
 import heapq
+import math
 import struct
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 from huygens_ros.errors import ParameterError
 from huygens_ros.motion import Arc
 from huygens_ros.params import ClockParams
-from huygens_ros.pendulum import INF, Pendulum, clock_rng
+from huygens_ros.pendulum import INF, NOISE_CAP, TWO_PI, Pendulum, clock_rng
 from huygens_ros.wall import arrival_time, stamp_ns
 
 NEVER = -1
 RUNNING, RETIRED, DONE = 0, 1, 2
 NO_END = -1
-_HEAD = 7  # index, promise, kicks, state, end bits, motion count, time; then seen[N]
+STATUS_HEAD = 8  # index, promise, kicks, state, end bits, motion, time, lookahead; seen[N]
+# Kick times are floats carried as ns; bounds keep this much in hand for their rounding.
+_MARGIN_NS = 1000
+_RECENT = 8  # impacts remembered per clock for the implicit promises
 
 
 def float_bits(x: float) -> int:
@@ -61,17 +76,19 @@ class Status:
     motion: int
     time: int  # ns: where the clock's own simulation stands
     seen: tuple[int, ...]
+    lookahead: int = 0  # ns: no two kicks of a free swing come closer (0: no promise)
 
     def encode(self) -> list[int]:
         return [self.index, self.promise, self.kicks, self.state, self.end_bits, self.motion,
-                self.time, *self.seen]
+                self.time, self.lookahead, *self.seen]
 
     @classmethod
     def decode(cls, data: Sequence[int], n: int) -> Status:
-        if len(data) != _HEAD + n:
-            raise ValueError(f"lockstep status has {len(data)} numbers, expected {_HEAD + n}")
+        if len(data) != STATUS_HEAD + n:
+            raise ValueError(
+                f"lockstep status has {len(data)} numbers, expected {STATUS_HEAD + n}")
         d = [int(x) for x in data]
-        return cls(d[0], d[1], d[2], d[3], d[4], d[5], d[6], tuple(d[_HEAD:]))
+        return cls(d[0], d[1], d[2], d[3], d[4], d[5], d[6], tuple(d[STATUS_HEAD:]), d[7])
 
     @property
     def end(self) -> float | None:
@@ -114,6 +131,7 @@ class ClockProcess:
         reference_period: float = 0.0,
         motion: bool = True,
         motion_every: int = 1,
+        wall_delay: Sequence[Sequence[float]] | None = None,
     ) -> None:
         if not 0 <= index < n:
             raise ParameterError("index", index, f"0 <= index < {n}")
@@ -136,6 +154,16 @@ class ClockProcess:
         self._unsent_kicks = 0
         self._dirty = True
         self.horizon = INF  # flow control / pacing: events later than this wait
+        # Implicit promises need every travel time (wall_delay[a][b]: from b to a); without
+        # them a status follows every step, as the explicit protocol alone requires.
+        self.wall_delay = None if wall_delay is None else [
+            [float(d) for d in row] for row in wall_delay]
+        free = (TWO_PI - NOISE_CAP if params.noise > 0.0 else TWO_PI) / params.omega
+        self.lookahead = max(0, math.floor(free * 1e9) - _MARGIN_NS)
+        self.recent: list[deque[int]] = [deque(maxlen=_RECENT) for _ in range(n)]
+        self.forgotten = [-1] * n  # latest stamp pushed out of recent[k]
+        self._urgent = True  # a state change the peers must hear at once
+        self._last_promise = NEVER
 
     # -- what arrives ----------------------------------------------------------------------
     def on_impact(self, sender: int, stamp: int) -> None:
@@ -143,6 +171,7 @@ class ClockProcess:
             return
         self.seen[sender] += 1
         self.last_kick[sender] = stamp / 1e9
+        self._remember(sender, stamp)
         if self.alpha[sender] != 0.0:
             heapq.heappush(
                 self.pending,
@@ -197,7 +226,49 @@ class ClockProcess:
             floor = max(floor, self.last_kick[j])
         return t > floor
 
+    def _remember(self, k: int, stamp: int) -> None:
+        r = self.recent[k]
+        if len(r) == r.maxlen:
+            self.forgotten[k] = r[0]
+        r.append(stamp)
+
     # -- safety ----------------------------------------------------------------------------
+    def _next_kick_floor(self, j: int) -> float:
+        """A lower bound on j's next kick from the impacts heard alone (-inf: none).
+
+        After its last kick t_j, j turns freely for at least lookahead_j unless a knock
+        arrives; a knock from an impact I have heard is taken into account here, and one
+        from an impact I have not heard would itself reach me in time to be waited for.
+        """
+        if self.wall_delay is None:
+            return -INF
+        s = self.status[j]
+        r = self.recent[j]
+        if s is None or s.lookahead <= 0 or not r:
+            return -INF
+        tj = r[-1]
+        floor = (tj + s.lookahead) / 1e9
+        after = (tj - 1) / 1e9  # the kick itself came at most 1 ns before its stamp
+        row = self.wall_delay[j]
+        for k in range(self.n):
+            if k == j:
+                continue
+            d = row[k]
+            for stamp in self.recent[k]:
+                a = arrival_time(stamp, d)
+                if a >= after:
+                    floor = min(floor, a - _MARGIN_NS / 1e9)
+                    break
+            else:
+                if self.forgotten[k] >= 0 and arrival_time(self.forgotten[k], d) >= after:
+                    return -INF  # the knock that bounds it is no longer remembered
+        return floor
+
+    def _implicit(self, j: int) -> float:
+        """Earliest arrival here of j's next kick, from the impacts alone."""
+        floor = self._next_kick_floor(j)
+        return floor if floor == -INF else floor + self.delay[j]
+
     def _bound(self, j: int) -> float:
         """Earliest time an impact from j that I have not heard could reach me."""
         if self.gone[j]:
@@ -218,14 +289,22 @@ class ClockProcess:
             # The run may end at clock 0's next kick; with delays its word of that comes
             # late, so never go past it undelayed.
             s0 = self.status[0]
-            if s0 is None or s0.promise == NEVER or t > s0.promise / 1e9:
+            if s0 is None:
+                return False
+            limit = -INF if s0.promise == NEVER else s0.promise / 1e9
+            if self.seen[0] < self.periods and self.reference_period > 0.0:
+                # Its last kick ends the run, and so may a stop (at periods * reference).
+                limit = max(limit, min(self._next_kick_floor(0),
+                                       self.periods * self.reference_period))
+            if t > limit:
                 return False
         # Every clock counts, coupled to me or not: it can knock one that knocks me.
         for j in range(self.n):
             if j != self.i:
                 b = self._bound(j)
                 if b < t or (b == t and not kick and j < sender):
-                    return False
+                    if self._implicit(j) <= t:
+                        return False
         return True
 
     def _promise(self) -> int:
@@ -240,11 +319,12 @@ class ClockProcess:
         return NEVER if k == INF else stamp_ns(k)
 
     # -- the work --------------------------------------------------------------------------
-    def step(self) -> tuple[list[Kick], list[list[Arc]], Status | None]:
+    def step(self, *, quiet: bool = False) -> tuple[list[Kick], list[list[Arc]], Status | None]:
         """Take every event that is safe now.
 
-        Returns the kicks to publish (in order), the motion messages, and a status if
-        anything changed since the last one (None otherwise).
+        Returns the kicks to publish (in order), the motion messages, and a status if one
+        is due (None otherwise).  `quiet`: nothing has arrived for a while, so send the
+        status if anything changed since the last one, needed or not.
         """
         kicks: list[Kick] = []
         motion: list[list[Arc]] = []
@@ -265,6 +345,7 @@ class ClockProcess:
                 self._record(t)
                 p.kick()
                 kicks.append(Kick(stamp_ns(t), t, self.leads_at(t)))
+                self._remember(self.i, kicks[-1].stamp)
                 self._after_kick(t)
                 self._unsent_kicks += 1
                 if self._unsent_kicks >= self.motion_every or self.state != RUNNING:
@@ -279,11 +360,55 @@ class ClockProcess:
             if self.i == 0 and self.periods and self.end is None and self._quiet():
                 # At rest by friction with nothing on its way: the core ends the run so too.
                 self.end = self.periods * self.reference_period
+                self._urgent = True
             self._dirty = True
         status = None
-        if self._dirty and (kicks or moved or not self.status_in_flight()):
-            status, self._dirty = self.make_status(), False
+        if self._dirty and (quiet or self._status_due(kicks, moved)):
+            status = self.make_status()
+            self._dirty = self._urgent = False
+            self._last_promise = status.promise
         return kicks, motion, status
+
+    def _status_due(self, kicks: list[Kick], moved: bool) -> bool:
+        if self._urgent:
+            return True
+        if self.wall_delay is None:  # explicit protocol only: every change is news
+            return bool(kicks or moved) or not self.status_in_flight()
+        promise = self._promise()
+        if promise == self._last_promise:
+            return False
+        mine = self._next_kick_floor_mine()
+        if promise != NEVER and promise / 1e9 <= mine:
+            return False  # the impacts already say as much
+        # A peer waits on me if its next kick (about one of my periods after its last)
+        # lies beyond what my impacts promise it; a tenth of a period in hand.
+        slack = 0.1 * self.params.period
+        for j in range(self.n):
+            s = self.status[j]
+            if j == self.i or self.gone[j] or s is None or s.state != RUNNING:
+                continue
+            if not self.recent[j] or self.recent[j][-1] / 1e9 + self.params.period + slack \
+                    >= mine + self.delay[j]:
+                return True
+        return False
+
+    def _next_kick_floor_mine(self) -> float:
+        """What my peers can work out about my next kick from my impacts (as above)."""
+        r = self.recent[self.i]
+        if not r:
+            return -INF
+        tj = r[-1]
+        floor = (tj + self.lookahead) / 1e9
+        after = (tj - 1) / 1e9
+        for k in range(self.n):
+            if k == self.i:
+                continue
+            for stamp in self.recent[k]:
+                a = arrival_time(stamp, self.delay[k])
+                if a >= after:
+                    floor = min(floor, a - _MARGIN_NS / 1e9)
+                    break
+        return floor
 
     def status_in_flight(self) -> bool:
         """A peer's impact came before its status: that status is on its way, and my
@@ -301,10 +426,12 @@ class ClockProcess:
         if stop and n_kicks == stop:
             (self.pendulum.hold if self.params.stop_mode == "hold" else self.pendulum.run_down)()
             self.state = RETIRED
+            self._urgent = True
             if self.i == 0 and self.periods and n_kicks < self.periods:
                 self.end = self.periods * self.reference_period
         if self.i == 0 and self.periods and n_kicks == self.periods and self.end is None:
             self.end = t
+            self._urgent = True
 
     def _record(self, t: float) -> None:
         if self._arcs is not None:
@@ -322,12 +449,13 @@ class ClockProcess:
             self._record(end)
         self._flush(motion)
         self.state = DONE
-        self._dirty = True
+        self._dirty = self._urgent = True
 
     def make_status(self) -> Status:
         end_bits = NO_END if self.end is None or self.i != 0 else float_bits(self.end)
+        look = self.lookahead if self.wall_delay is not None else 0
         return Status(self.i, self._promise(), self.seen[self.i], self.state, end_bits,
-                      self.motion_count, stamp_ns(self.pendulum.t), tuple(self.seen))
+                      self.motion_count, stamp_ns(self.pendulum.t), tuple(self.seen), look)
 
     def next_event_time(self) -> float:
         """Simulated time of the next event this clock will take (for pacing at a rate)."""
@@ -343,19 +471,23 @@ def run_in_process(
     seed: int = 0,
     periods: int,
     order: Sequence[int] | None = None,
+    implicit: bool = True,
+    counts: dict[str, int] | None = None,
 ) -> list[list[int]]:
     """Drive N ClockProcesses by passing their messages around in one process.
 
     For tests: the message order is scrambled by `order` (which clock gets to step
     next), yet the impacts must come out identical to the whole-run core's.
-    Returns each clock's impact stamps.
+    Returns each clock's impact stamps; `counts` (if given) gets the messages sent.
+    A clock is stepped with quiet=True only after a whole round in which nothing moved,
+    as a node is after its quiet time.
     """
     n = len(clocks)
     check_delays(delay)
     procs = [
         ClockProcess(i, n, clocks[i], alpha=alpha[i], delay=[delay[i][j] for j in range(n)],
                      seed=seed, periods=periods, reference_period=clocks[0].period,
-                     motion=False)
+                     motion=False, wall_delay=delay if implicit else None)
         for i in range(n)
     ]
     stamps: list[list[int]] = [[] for _ in range(n)]
@@ -367,6 +499,9 @@ def run_in_process(
     schedule = [*(order or ()), *range(n)]
     idle = 0
     step = 0
+    tally = counts if counts is not None else {}
+    tally.setdefault("impacts", 0)
+    tally.setdefault("statuses", 0)
     while not all(p.done for p in procs):
         i = schedule[step % len(schedule)]
         step += 1
@@ -374,7 +509,9 @@ def run_in_process(
         for kind, value in inbox[i]:
             p.on_impact(*value) if kind == "impact" else p.on_status(value)  # type: ignore[arg-type]
         inbox[i].clear()
-        kicks, _, status = p.step()
+        kicks, _, status = p.step(quiet=idle >= len(schedule))
+        tally["impacts"] += len(kicks)
+        tally["statuses"] += status is not None
         for k in kicks:
             stamps[i].append(k.stamp)
             for j in range(n):
@@ -385,7 +522,7 @@ def run_in_process(
                 if j != i:
                     inbox[j].append(("status", status))
         idle = 0 if (kicks or status) else idle + 1
-        if idle > len(schedule) and not any(inbox):
+        if idle > 2 * len(schedule) and not any(inbox):
             raise RuntimeError("lockstep deadlock")  # a protocol bug, never a user error
     return stamps
 

@@ -31,7 +31,7 @@ THREE_HALF_PI = 1.5 * math.pi
 INF = math.inf
 
 # Keeps a noise rotation inside the middle arc (a 17-sigma draw at the paper's rho).
-_NOISE_CAP = HALF_PI * (1.0 - 1e-9)
+NOISE_CAP = HALF_PI * (1.0 - 1e-9)
 _NOISE_BLOCK = 1024
 
 
@@ -91,7 +91,7 @@ class Pendulum:
         self._draw_i += 1
         if z == 0.0:
             z = 5e-324  # a zero draw would read as "already applied"
-        return max(-_NOISE_CAP, min(_NOISE_CAP, z))
+        return max(-NOISE_CAP, min(NOISE_CAP, z))
 
     # -- closed forms from the last event -------------------------------------------------
     def _turnings(self, theta0: float, theta1: float) -> int:

@@ -79,9 +79,13 @@ class Processes:
 
     def stop(self, *, grace: float = 10.0) -> None:
         """SIGINT (as Ctrl-C would), then SIGTERM, then SIGKILL: nothing is left behind."""
-        for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+        steps = ((signal.SIGINT, grace), (signal.SIGTERM, 3.0), (signal.SIGUSR1, 0.5),
+                 (signal.SIGKILL, 3.0))
+        for sig, wait in steps:
             if all(n.proc.poll() is not None for n in self.nodes):
                 return
+            # SIGUSR1: a node deaf to SIGTERM is stuck below Python; it prints where
+            # (faulthandler) before it is killed.
             self.signal_all(sig)
             deadline = time.monotonic() + wait
             while time.monotonic() < deadline and any(n.proc.poll() is None for n in self.nodes):

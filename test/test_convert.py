@@ -13,7 +13,7 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray, Header, Int64, Int64M
 
 from huygens_ros import convert
 from huygens_ros.convert import NS
-from huygens_ros.lockstep import NEVER, NO_END, Status, float_bits
+from huygens_ros.lockstep import NEVER, NO_END, STATUS_HEAD, Status, float_bits
 
 STAMPS = [0, 1, NS - 1, NS, NS + 1, 2 * NS - 1, 123_456_789_012, 10**6 * NS - 1, 10**6 * NS,
           10**6 * NS + 999_999_999, (2**31 - 1) * NS + NS - 1]
@@ -109,7 +109,7 @@ def test_parse_header_cdr_equals_rclpy(name: str) -> None:
 def test_parse_status_cdr_equals_rclpy(n: int) -> None:
     rng = np.random.default_rng(n)
     for _ in range(20):
-        big = [int(x) for x in rng.integers(-(2**63), 2**63 - 1, 7 + n, dtype=np.int64)]
+        big = [int(x) for x in rng.integers(-(2**63), 2**63 - 1, STATUS_HEAD + n, dtype=np.int64)]
         for s in (Status.decode(big, n),
                   Status(n - 1, NEVER, 0, 0, NO_END, 0, 0, (0,) * n),
                   Status(0, 12_345_678_901, 9, 1, float_bits(14.2), 3, 10**15, tuple(range(n)))):

@@ -274,7 +274,7 @@ def test_constants_match() -> None:
         pendulum.HALF_PI,
         pendulum.TWO_PI,
         pendulum.THREE_HALF_PI,
-        pendulum._NOISE_CAP,
+        pendulum.NOISE_CAP,
     ]
     assert out.tolist() == want
 

@@ -11,6 +11,7 @@ from huygens_ros.lockstep import (
     NEVER,
     NO_END,
     RETIRED,
+    STATUS_HEAD,
     ClockProcess,
     Status,
     check_delays,
@@ -172,7 +173,7 @@ def test_status_round_trips_through_its_numbers() -> None:
     s = Status(index=2, promise=NEVER, kicks=17, state=RETIRED, end_bits=float_bits(12.5),
                motion=4, time=2**62, seen=(3, 0, 17, 2**40))
     data = s.encode()
-    assert len(data) == 7 + 4
+    assert len(data) == STATUS_HEAD + 4
     assert Status.decode(data, 4) == s
     assert Status.decode(data, 4).end == 12.5
     assert Status.decode(np.array(data), 4) == s  # what a message's data array holds
@@ -267,3 +268,107 @@ def _solo_kicks(params: ClockParams, until: float) -> list[float]:
     while solo.next_kick_time() <= until:
         out.append(solo.kick())
     return out
+
+
+# -- implicit promises: an impact bounds its sender's next kick -----------------------------
+def _counts(clocks, wall: WallParams, *, periods: int, seed: int = 0, implicit: bool = True,
+            order=None) -> tuple[list[list[int]], dict[str, int]]:
+    counts: dict[str, int] = {}
+    stamps = run_in_process(clocks, wall.alpha.tolist(), wall.delay.tolist(), seed=seed,
+                            periods=periods, order=order, implicit=implicit, counts=counts)
+    return stamps, counts
+
+
+def test_the_explicit_protocol_alone_also_equals_the_core() -> None:
+    clocks, wall = paper_pair(1.5e-4), WallParams.uniform(2, PAPER_ALPHA)
+    ref = core_stamps(clocks, wall, periods=400, seed=2)
+    for order in ORDERS:
+        stamps, counts = _counts(clocks, wall, periods=400, seed=2, implicit=False, order=order)
+        assert stamps == ref
+        assert counts["statuses"] >= counts["impacts"]  # a status after every step
+
+
+def test_clocks_half_a_period_apart_need_almost_no_status() -> None:
+    clocks = [ClockParams(omega=PAPER_OMEGA + 1.5e-4),
+              ClockParams(omega=PAPER_OMEGA - 1.5e-4, initial_phase=np.pi)]
+    wall = WallParams.uniform(2, PAPER_ALPHA)
+    ref = core_stamps(clocks, wall, periods=2000)
+    stamps, counts = _counts(clocks, wall, periods=2000)
+    assert stamps == ref
+    assert counts["impacts"] == 4000
+    assert counts["statuses"] < 20  # start and end only; explicit: one per kick
+    _, explicit = _counts(clocks, wall, periods=2000, implicit=False)
+    assert explicit["statuses"] >= 4000
+
+
+def test_clocks_in_step_still_exchange_promises_and_equal_the_core() -> None:
+    # Kicks a hair apart: each knock could in principle set the other kicking at once, so
+    # the impacts alone promise nothing and statuses carry the run.
+    clocks = [ClockParams(), ClockParams(initial_phase=-1e-4)]
+    wall = WallParams.uniform(2, PAPER_ALPHA)
+    ref = core_stamps(clocks, wall, periods=300)
+    for order in ORDERS:
+        stamps, counts = _counts(clocks, wall, periods=300, order=order)
+        assert stamps == ref
+        assert counts["statuses"] > 300
+
+
+def test_noise_at_its_cap_keeps_the_lookahead_safe() -> None:
+    # rho = 10 rad: most rotations are clipped at pi/2, the shortest swing the lookahead allows.
+    clocks = [ClockParams(noise=10.0), ClockParams(initial_phase=2.0, noise=10.0)]
+    wall = WallParams.uniform(2, PAPER_ALPHA)
+    ref = core_stamps(clocks, wall, periods=400, seed=9)
+    for order in ORDERS:
+        assert _counts(clocks, wall, periods=400, seed=9, order=order)[0] == ref
+
+
+def test_strong_knocks_across_a_delay_equal_the_core() -> None:
+    # alpha 30x the paper's and 1 ms of wall between the clocks: knocks, not the free swing,
+    # bound the next kick, and they arrive late.
+    clocks = [ClockParams(noise=PAPER_RHO), ClockParams(initial_phase=3.0, noise=PAPER_RHO),
+              ClockParams(omega=PAPER_OMEGA * 1.01, initial_phase=5.0, noise=PAPER_RHO)]
+    wall = WallParams.from_positions([0.0, 6.42, 9.0], 0.02)
+    assert wall.delay[1][0] == pytest.approx(1e-3)
+    ref = core_stamps(clocks, wall, periods=300, seed=4)
+    for order in orders_for(3):
+        assert _counts(clocks, wall, periods=300, seed=4, order=order)[0] == ref
+
+
+@pytest.mark.parametrize("noise", [0.0, PAPER_RHO])
+def test_the_impacts_never_promise_more_than_the_next_kick_keeps(noise: float,
+                                                                 monkeypatch) -> None:
+    """Every bound a clock draws from the impacts is checked against the core's next kick.
+
+    The bound holds unless a knock the clock has not heard of (or has yet to send) reaches
+    the other first; such a knock is waited for on its own.  Strong knocks (alpha 0.02)
+    at every phase: knocks, not the free swing, often come first, and a bound that
+    ignored them would be too late.
+    """
+    clocks = [ClockParams(noise=noise), ClockParams(initial_phase=1.7, noise=noise),
+              ClockParams(omega=PAPER_OMEGA * 1.003, initial_phase=4.1, noise=noise)]
+    wall = WallParams.from_positions([0.0, 3.0, 6.42], 0.02)
+    run = simulate(clocks, wall, periods=300, seed=8)
+    drawn: list[tuple[int, tuple[int, ...], float]] = []
+    original = ClockProcess._next_kick_floor
+
+    def spy(self: ClockProcess, j: int) -> float:
+        floor = original(self, j)
+        if floor > -INF:
+            drawn.append((j, tuple(self.seen), floor))
+        return floor
+
+    monkeypatch.setattr(ClockProcess, "_next_kick_floor", spy)
+    assert lockstep(clocks, wall, periods=300, seed=8) == core_stamps(
+        clocks, wall, periods=300, seed=8)
+    checked = 0
+    for j, seen, floor in drawn:
+        kicks = run.kicks[j]
+        if seen[j] >= len(kicks):
+            continue  # j never kicked again
+        last, nxt = kicks[seen[j] - 1], kicks[seen[j]]
+        unheard = any(last <= t + wall.delay[j][k] <= nxt
+                      for k in range(3) if k != j for t in run.kicks[k][seen[k]:])
+        if not unheard:
+            assert floor <= nxt, (j, seen, floor, nxt)
+            checked += 1
+    assert checked > 1000

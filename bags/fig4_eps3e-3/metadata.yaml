@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 2798859711985
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 20635
+  message_count: 17791
   topics_with_message_count:
   - topic_metadata:
       name: /wall/impacts
@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_e60f9fe34d697f0939ad49d33158693c1277fbac0e2f04b7c2995dc21c89b422
-    message_count: 62
+    message_count: 47
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -182,7 +182,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_8cd1048c2f186b6bd9a92472dc1ce51723c0833a221e2b7aecfff111774f4b49
-    message_count: 60
+    message_count: 47
   - topic_metadata:
       name: /clock_1/lockstep
       type: std_msgs/msg/Int64MultiArray
@@ -204,7 +204,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_e60f9fe34d697f0939ad49d33158693c1277fbac0e2f04b7c2995dc21c89b422
-    message_count: 2009
+    message_count: 782
   - topic_metadata:
       name: /clock_1/motion
       type: std_msgs/msg/Float64MultiArray
@@ -270,7 +270,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_e60f9fe34d697f0939ad49d33158693c1277fbac0e2f04b7c2995dc21c89b422
-    message_count: 2012
+    message_count: 423
   - topic_metadata:
       name: /clock_2/motion
       type: std_msgs/msg/Float64MultiArray
@@ -325,7 +325,7 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 2798859711985
-    message_count: 20635
+    message_count: 17791
   custom_data:
     clocks: '2'
     config: '{"analyzer": {}, "clock_1": {"alpha": 0.0007, "clocks": 2, "h": 0.032,

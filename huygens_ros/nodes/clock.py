@@ -56,6 +56,7 @@ class ClockNode(Node):
         self.lead = float(param(self, "flow_lead", 100.0))
         lease = float(param(self, "peer_lease", 1.0))
         self.startup_timeout = float(param(self, "startup_timeout", 30.0))
+        self.quiet = float(param(self, "quiet_time", 0.002))
         motion_every = int(param(self, "motion_every", 8))
         require("motion_every", motion_every, motion_every >= 1, "an integer >= 1 (kicks)")
         with_photogate = bool(param(self, "with_photogate", False))
@@ -66,6 +67,7 @@ class ClockNode(Node):
         require("periods", self.periods, self.periods >= 0, "an integer >= 0 (0 = run on)")
         require("rate", self.rate, self.rate >= 0.0, ">= 0 (0 = as fast as possible)")
         require("peer_lease", lease, lease > 0.0, "> 0 s")
+        require("quiet_time", self.quiet, 0.0 < self.quiet <= 1.0, "in (0, 1] s")
         require("sound_speed", sound, sound > 0.0, "> 0 m/s")
         if coupling != [0.0]:
             if len(coupling) != n * n or not all(math.isfinite(a) for a in coupling):
@@ -84,6 +86,7 @@ class ClockNode(Node):
         self.proc = ClockProcess(
             self.me, n, self.params, alpha=row, delay=delay[self.me], seed=seed,
             periods=self.periods, reference_period=reference, motion_every=motion_every,
+            wall_delay=delay,
         )
 
         me = self.names[self.me]
@@ -156,9 +159,9 @@ class ClockNode(Node):
             h = min(h, (time.monotonic() - wall_start) * self.rate)
         return h
 
-    def work(self, horizon: float) -> None:
+    def work(self, horizon: float, *, quiet: bool = False) -> None:
         self.proc.horizon = horizon
-        kicks, motion, status = self.proc.step()
+        kicks, motion, status = self.proc.step(quiet=quiet)
         me = self.names[self.me]
         # The peers wait for the impact and the status; the rest is off their critical path.
         for k in kicks:
@@ -197,11 +200,16 @@ def loop(node: ClockNode, executor) -> int:  # noqa: ANN001
             return 3
     wall_start = time.monotonic()
     log.info(f"{node.names[node.me]} running: omega = {node.params.omega:.6g} rad/s")
+    quiet = False
     while not node.proc.done:
-        node.work(node.horizon(wall_start))
+        before = node.callbacks
+        node.work(node.horizon(wall_start), quiet=quiet)
         if node.proc.done:
             break
-        drain(executor, node, 0.05 if node.rate == 0.0 else 0.002)
+        # A short wait first: a peer's impact usually frees the next kick by itself; only
+        # if nothing comes does the status go out (see lockstep).
+        drain(executor, node, node.quiet if not quiet or node.rate > 0.0 else 0.05)
+        quiet = node.callbacks == before
     return 0
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import math
 import os
 import signal
@@ -112,13 +113,24 @@ def run_node(factory: Callable[[], Node], loop: Callable[[Node, object], int]) -
     rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _on_signal)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     node = None
     code = 0
     try:
         node = factory()
         executor = make_executor()
         executor.add_node(node)
-        code = loop(node, executor)
+        prof_dir = os.environ.get("HUYGENS_PROFILE")
+        if prof_dir:
+            import cProfile
+
+            prof = cProfile.Profile()
+            try:
+                code = prof.runcall(loop, node, executor)
+            finally:
+                prof.dump_stats(f"{prof_dir}/{node.get_name()}.prof")
+        else:
+            code = loop(node, executor)
     except HuygensError as e:
         print(f"[{node.get_name() if node else 'huygens_ros'}] error: {e}", file=sys.stderr)
         code = 2
