@@ -118,12 +118,24 @@ def graph(periods: int, *, record: bool, config: str | None) -> dict[str, float]
             "messages": sum(summary.get("messages", {}).values())}
 
 
+def paper_config() -> str | None:
+    """The paper's longest run (Fig. 6) as installed, if it is: the case the goals name."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        path = Path(get_package_share_directory("huygens_ros")) / "config" / "paper_fig6_stop.yaml"
+    except Exception:  # noqa: BLE001  (not in the ament index: the launcher's defaults)
+        return None
+    return str(path) if path.is_file() else None
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="huygens-rig bench")
     ap.add_argument("what", choices=["core", "graph", "_pong"])
     ap.add_argument("--periods", type=int, default=20000)
     ap.add_argument("--round-trips", type=int, default=5000)
-    ap.add_argument("--config", default=None)
+    ap.add_argument("--config", default=None,
+                    help="parameter file (default: the installed paper_fig6_stop.yaml)")
     args, rest = ap.parse_known_args(argv)
     if args.what == "_pong":
         _pong()
@@ -133,6 +145,9 @@ def main(argv: list[str] | None = None) -> int:
 
         return bench_core.main(rest)
     ros_defaults()
+    if args.config is None:
+        args.config = paper_config()
+    print(f"config: {args.config or 'defaults (identical clocks kicking in step)'}")
     with DomainLease() as lease:
         env = {**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id)}
         rt = round_trip(args.round_trips, env)

@@ -249,20 +249,7 @@ class ClockProcess:
         tj = r[-1]
         floor = (tj + s.lookahead) / 1e9
         after = (tj - 1) / 1e9  # the kick itself came at most 1 ns before its stamp
-        row = self.wall_delay[j]
-        for k in range(self.n):
-            if k == j:
-                continue
-            d = row[k]
-            for stamp in self.recent[k]:
-                a = arrival_time(stamp, d)
-                if a >= after:
-                    floor = min(floor, a - _MARGIN_NS / 1e9)
-                    break
-            else:
-                if self.forgotten[k] >= 0 and arrival_time(self.forgotten[k], d) >= after:
-                    return -INF  # the knock that bounds it is no longer remembered
-        return floor
+        return _knocks_first(floor, after, self.wall_delay[j], self.recent, self.forgotten, j)
 
     def _implicit(self, j: int) -> float:
         """Earliest arrival here of j's next kick, from the impacts alone."""
@@ -398,17 +385,8 @@ class ClockProcess:
         if not r:
             return -INF
         tj = r[-1]
-        floor = (tj + self.lookahead) / 1e9
-        after = (tj - 1) / 1e9
-        for k in range(self.n):
-            if k == self.i:
-                continue
-            for stamp in self.recent[k]:
-                a = arrival_time(stamp, self.delay[k])
-                if a >= after:
-                    floor = min(floor, a - _MARGIN_NS / 1e9)
-                    break
-        return floor
+        return _knocks_first((tj + self.lookahead) / 1e9, (tj - 1) / 1e9, self.delay,
+                             self.recent, self.forgotten, self.i)
 
     def status_in_flight(self) -> bool:
         """A peer's impact came before its status: that status is on its way, and my
@@ -461,6 +439,31 @@ class ClockProcess:
         """Simulated time of the next event this clock will take (for pacing at a rate)."""
         k = self.pendulum.next_kick_time() if self.state == RUNNING else INF
         return min(k, self.pending[0][0]) if self.pending else k
+
+
+def _knocks_first(floor: float, after: float, delay: Sequence[float],
+                  recent: Sequence[deque[int]], forgotten: Sequence[int], j: int) -> float:
+    """`floor`, or earlier if a remembered impact reaches clock j at or after `after`.
+
+    delay[k]: travel time from k to j.  The earliest such knock is the one that counts;
+    -inf if it may have been forgotten.
+    """
+    for k, r in enumerate(recent):
+        if k == j or not r:
+            continue
+        d = delay[k]
+        first = INF
+        for stamp in reversed(r):  # newest first: the impacts that matter are the latest
+            a = stamp / 1e9 + d
+            if a < after:
+                break
+            first = a
+        else:
+            if forgotten[k] >= 0 and forgotten[k] / 1e9 + d >= after:
+                return -INF  # the knock that bounds it is no longer remembered
+        if first - _MARGIN_NS / 1e9 < floor:
+            floor = first - _MARGIN_NS / 1e9
+    return floor
 
 
 def run_in_process(

@@ -59,10 +59,10 @@ class Processes:
         self.nodes: list[Node] = []
 
     def start(self, exe: str, name: str, params_file: Path, *extra: str,
-              nice: int = 0) -> Node:
+              nice: int = 0, env: dict[str, str] | None = None) -> Node:
         cmd = [*executable(exe), "--ros-args", "-r", f"__node:={name}",
                "--params-file", str(params_file), *extra]
-        proc = subprocess.Popen(cmd, env=self.env, start_new_session=True,
+        proc = subprocess.Popen(cmd, env={**self.env, **(env or {})}, start_new_session=True,
                                 stdin=subprocess.DEVNULL,
                                 preexec_fn=(lambda: os.nice(nice)) if nice else None)
         node = Node(name, proc)

@@ -18,6 +18,7 @@ from huygens_ros.params import ClockParams
 from huygens_ros.processes import Processes
 from huygens_ros.ros_env import DomainLease, ros_defaults
 
+PLAY_LEAD = 500.0  # s of simulated time the player may run ahead of the analyzer's ack
 
 class UsageError(HuygensError):
     """Bad command-line arguments (exit code 2)."""
@@ -149,12 +150,13 @@ def predictions(c1: ClockParams, c2: ClockParams, values: dict[str, object]) -> 
 
 
 def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: list[str],
-           exes: dict[str, str], watch: str, quiet: bool = False) -> int:
+           exes: dict[str, str], watch: str, quiet: bool = False,
+           env: dict[str, dict[str, str]] | None = None) -> int:
     """Start the nodes (in `order`), wait for `watch` to finish, stop the rest cleanly."""
     lease = DomainLease(domain)
-    env = ros_defaults(dict(os.environ))
-    env["ROS_DOMAIN_ID"] = str(lease.domain_id)
-    procs = Processes(env)
+    common = ros_defaults(dict(os.environ))
+    common["ROS_DOMAIN_ID"] = str(lease.domain_id)
+    procs = Processes(common)
     interrupted = False
 
     def on_signal(signum: int, _frame: object) -> None:
@@ -172,7 +174,8 @@ def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: li
             for name in order:
                 # Clocks wait on each other every kick; the consumers only need throughput
                 # (flow control bounds their lag), so they yield the cores to the clocks.
-                procs.start(exes[name], name, params, nice=0 if exes[name] == "clock" else 5)
+                procs.start(exes[name], name, params, nice=0 if exes[name] == "clock" else 5,
+                            env=(env or {}).get(name))
             code = _supervise(procs, watch, lambda: interrupted)
             if not interrupted:
                 procs.wait_all(timeout=10.0)  # the others finish on their own after the run
@@ -235,11 +238,38 @@ def cmd_play(args: argparse.Namespace) -> int:
             "with_photogate": True, "photogate_paces": False,
             "run_info": json.dumps(info, sort_keys=True),
             "predictions": json.dumps(info.get("predictions", {})),
+            "expect_counts": json.dumps(_played_counts(bag, args)),
         }
         order = ["analyzer", "player"]
         exes["analyzer"] = "analyzer"
+        # A longer leash than live: the player pauses less often for the analyzer's ack.
+        # At most lead * 5/4 of simulated time is in flight, ~900 messages a topic (the
+        # history keeps 2000), so nothing can be dropped.
+        for name in ("analyzer", "player"):
+            nodes[name]["flow_lead"] = PLAY_LEAD
+    env = {}
+    if "RMW_FASTRTPS_PUBLICATION_MODE" not in os.environ:
+        # The player needs throughput, not latency: asynchronous sends (measured: 2870
+        # against 2540 periods/s into the analyzer) unless the user chose a mode.
+        env["player"] = {"RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS"}
     return launch(nodes, domain=args.domain_id, order=order, exes=exes,
-                  watch="analyzer" if args.analyze else "player")
+                  watch="analyzer" if args.analyze else "player", env=env)
+
+
+def _played_counts(bag, args: argparse.Namespace) -> dict[str, int]:  # noqa: ANN001
+    """How many messages of each topic the player will send the analyzer.
+
+    The analyzer ends when it has them all: the statuses say when the clocks finished,
+    but nothing else says how many /clock ticks are still on their way.
+    """
+    names = [t for t in (args.topics or list(bag.topics)) if not t.startswith("/analyzer/")]
+    if not args.start_offset:
+        return {t: bag.topics[t].count for t in names if t in bag.topics}
+    start = (bag.start_ns or 0) + int(args.start_offset * 1e9)
+    counts = dict.fromkeys(names, 0)
+    for topic, _type, _t, _raw in bag.messages(names, start_ns=start):
+        counts[topic] += 1
+    return counts
 
 
 def cmd_repair(argv: list[str]) -> int:

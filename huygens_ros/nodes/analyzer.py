@@ -31,7 +31,15 @@ from huygens_ros import convert, topics
 from huygens_ros.analysis import Analyzer
 from huygens_ros.errors import ParameterError
 from huygens_ros.lockstep import DONE, RETIRED, RUNNING, Status
-from huygens_ros.nodes.common import clock_names, flush_publishers, param, require, run_node, spin
+from huygens_ros.nodes.common import (
+    RawTaps,
+    clock_names,
+    drain,
+    flush_publishers,
+    param,
+    require,
+    run_node,
+)
 from huygens_ros.sequencer import CROSSING, Sequencer
 
 
@@ -54,6 +62,8 @@ class AnalyzerNode(Node):
         self.run_info = str(param(self, "run_info", "{}"))
         predictions = _json_param("predictions", str(param(self, "predictions", "{}")))
         _json_param("run_info", self.run_info)
+        # Playback: the messages the player will send, topic by topic ({} when live).
+        self.expect = _json_param("expect_counts", str(param(self, "expect_counts", "{}")))
         self.analysis = Analyzer(self.names, window=self.window, predictions=predictions)
         self.bag = None
         self.counts: dict[str, int] = {}
@@ -83,21 +93,23 @@ class AnalyzerNode(Node):
         self.gate: list[int] | None = None
         self.clock_ns = 0
 
-        self.create_subscription(Header, topics.IMPACTS, self.on_impact, data, raw=True)
-        self.create_subscription(Header, topics.CROSSINGS, self.on_crossing, data, raw=True)
-        self.create_subscription(Clock, topics.CLOCK, self.on_clock, topics.clock_qos(), raw=True)
+        # The bulk of the traffic, read in batches; statuses (with liveliness) below.
+        self.taps = RawTaps(self)
+        self.taps.add(Header, topics.IMPACTS, self.on_impact, data)
+        self.taps.add(Header, topics.CROSSINGS, self.on_crossing, data)
+        self.taps.add(Clock, topics.CLOCK, self.on_clock, topics.clock_qos())
         self.create_subscription(Int64MultiArray, topics.PHOTOGATE_STATUS, self.on_gate, status,
                                  raw=True)
         for k, name in enumerate(self.names):
             self.create_subscription(Int64MultiArray, topics.lockstep(name), self._status_cb(k),
                                      status, raw=True, event_callbacks=SubscriptionEventCallbacks(
                                          liveliness=self._lost_cb(k)))
-            self.create_subscription(Float64MultiArray, topics.motion(name), self._motion_cb(k),
-                                     data, raw=True)
+            self.taps.add(Float64MultiArray, topics.motion(name), self._motion_cb(k), data)
         self.order = Sequencer(n, gated=self.with_photogate)
         self.acked = -math.inf
         self._moved = True  # motion or photogate progress since the last tick
         self.reported = False
+        self.callbacks = 0  # executor callbacks, for drain()
         self.started = time.monotonic()
         self._next_progress = self.started + 2.0
 
@@ -117,7 +129,9 @@ class AnalyzerNode(Node):
 
     def _publish(self, topic: str, msg: object, t_ns: int) -> None:
         self.pubs[topic].publish(msg)
-        self._write(topic, t_ns, serialize_message(msg))
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        if self.bag is not None:
+            self.bag.write(topic, t_ns, serialize_message(msg))
 
     # -- inputs -----------------------------------------------------------------------------
     def on_impact(self, raw: bytes) -> None:
@@ -158,6 +172,7 @@ class AnalyzerNode(Node):
         self._write(topics.CLOCK, self.clock_ns, raw)
 
     def on_gate(self, raw: bytes) -> None:
+        self.callbacks += 1
         msg = deserialize_message(raw, Int64MultiArray)
         self.gate = list(msg.data)
         self._moved = True
@@ -169,6 +184,7 @@ class AnalyzerNode(Node):
         n = len(self.names)
 
         def cb(raw: bytes) -> None:
+            self.callbacks += 1
             s = convert.parse_status_cdr(raw, n)
             before = self.status[k]
             self.status[k] = s
@@ -231,6 +247,9 @@ class AnalyzerNode(Node):
         return f"period {kicks}  t = {sim:.0f} s  sim/real = {ratio:.0f}x  delay = {delay} periods"
 
     def finished(self) -> bool:
+        for topic, n in self.expect.items():
+            if self.counts.get(topic, 0) < n:
+                return False
         for k, s in enumerate(self.status):
             if self.lost[k]:
                 continue
@@ -273,6 +292,7 @@ class AnalyzerNode(Node):
         if self.bag is not None:
             self.bag.close()
             self.bag = None
+        self.taps.destroy()
 
 
 def _json_param(name: str, text: str) -> dict:
@@ -287,8 +307,14 @@ def _json_param(name: str, text: str) -> dict:
 
 def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
     while not node.finished():
-        spin(executor, node, 0.05)
+        got = node.taps.take()
+        # Statuses and the gate's progress go through the executor, the bulk does not;
+        # neither waits long for the other (flow control gives the analyzer 100 s of slack).
+        drain(executor, node, 0.0 if got else 0.001)
+        if not got:
+            node.taps.wait(0.005)
         node.tick()
+    node.taps.take()  # a tick that overtook the last status on the wire still counts
     node.finish()
     flush_publishers(node.pubs.values(), seconds=1.0)
     return 0

@@ -57,6 +57,7 @@ class ClockNode(Node):
         lease = float(param(self, "peer_lease", 1.0))
         self.startup_timeout = float(param(self, "startup_timeout", 30.0))
         self.quiet = float(param(self, "quiet_time", 0.002))
+        implicit = bool(param(self, "impact_promises", True))
         motion_every = int(param(self, "motion_every", 8))
         require("motion_every", motion_every, motion_every >= 1, "an integer >= 1 (kicks)")
         with_photogate = bool(param(self, "with_photogate", False))
@@ -86,7 +87,7 @@ class ClockNode(Node):
         self.proc = ClockProcess(
             self.me, n, self.params, alpha=row, delay=delay[self.me], seed=seed,
             periods=self.periods, reference_period=reference, motion_every=motion_every,
-            wall_delay=delay,
+            wall_delay=delay if implicit else None,
         )
 
         me = self.names[self.me]

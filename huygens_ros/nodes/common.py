@@ -89,6 +89,64 @@ def drain(executor, node: Node, timeout: float) -> None:  # noqa: ANN001
             return
 
 
+class RawTaps:
+    """Subscriptions the node reads from rcl itself, many messages per wake-up.
+
+    The executor hands over one message per spin_once (about 35 us here, most of it its
+    own machinery); a direct take costs a few us.  For bulk topics only: anything with
+    event callbacks (liveliness) stays with the executor.  The readers are ordinary DDS
+    subscriptions of this node, visible in the graph like any other.
+    """
+
+    def __init__(self, node: Node) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation
+
+        self._rclpy = rclpy_implementation
+        self.node = node
+        self.taps: list[tuple[object, type, Callable[[bytes], None]]] = []
+        self._wait_set = None
+
+    def add(self, msg_type: type, topic: str, callback: Callable[[bytes], None],
+            qos: object) -> None:
+        from rclpy.type_support import check_is_valid_msg_type
+
+        check_is_valid_msg_type(msg_type)  # loads its type support, as create_subscription does
+        with self.node.handle:
+            handle = self._rclpy.Subscription(
+                self.node.handle, msg_type, topic, qos.get_c_qos_profile(), None)  # type: ignore[attr-defined]
+        self.taps.append((handle, msg_type, callback))
+        self._wait_set = None
+
+    def take(self, limit: int = 256) -> int:
+        """Hand every waiting message (up to `limit` per topic) to its callback."""
+        n = 0
+        for handle, msg_type, callback in self.taps:
+            with handle:  # type: ignore[attr-defined]
+                for _ in range(limit):
+                    got = handle.take_message(msg_type, True)  # type: ignore[attr-defined]
+                    if got is None:
+                        break
+                    callback(got[0])
+                    n += 1
+        return n
+
+    def wait(self, timeout: float) -> None:
+        """Block until a tap has data or `timeout` s pass."""
+        ws = self._wait_set
+        if ws is None:
+            ws = self._wait_set = self._rclpy.WaitSet(
+                len(self.taps), 0, 0, 0, 0, 0, self.node.context.handle)
+        ws.clear_entities()
+        for handle, _, _ in self.taps:
+            ws.add_subscription(handle)
+        ws.wait(int(timeout * 1e9))
+
+    def destroy(self) -> None:
+        for handle, _, _ in self.taps:
+            handle.destroy_when_not_in_use()  # type: ignore[attr-defined]
+        self.taps.clear()
+
+
 def flush_publishers(publishers, seconds: float = 3.0) -> None:  # noqa: ANN001
     """Give reliable subscribers the last messages before the writers disappear."""
     from rclpy.duration import Duration
