@@ -60,6 +60,14 @@ def parse_header_cdr(raw: bytes) -> tuple[str, int]:
     return raw[16 : 16 + n - 1].decode(), sec * NS + nsec
 
 
+def parse_clock_cdr(raw: bytes) -> int:
+    """The time (ns) in a serialized rosgraph_msgs/Clock, without rclpy (45 us there)."""
+    if len(raw) < 12:
+        raise ValueError(f"clock message of {len(raw)} bytes is too short")
+    sec, nsec = struct.unpack_from("<iI", raw, 4)
+    return sec * NS + nsec
+
+
 def parse_status_cdr(raw: bytes, n: int) -> Status:
     """A serialized lockstep status without rclpy: its numbers end the CDR buffer."""
     k = STATUS_HEAD + n

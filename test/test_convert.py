@@ -105,6 +105,15 @@ def test_parse_header_cdr_equals_rclpy(name: str) -> None:
             deserialize_message(raw, Header)) == (name, ns)
 
 
+def test_parse_clock_cdr_equals_rclpy() -> None:
+    for ns in STAMPS:
+        raw = serialize_message(convert.clock_msg(ns))
+        assert convert.parse_clock_cdr(raw) == convert.ns_of(
+            deserialize_message(raw, Clock).clock) == ns
+    with pytest.raises(ValueError, match="too short"):
+        convert.parse_clock_cdr(raw[:8])
+
+
 @pytest.mark.parametrize("n", [2, 3, 5, 8])
 def test_parse_status_cdr_equals_rclpy(n: int) -> None:
     rng = np.random.default_rng(n)

@@ -13,7 +13,11 @@ import math
 import time
 from pathlib import Path
 
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.event_handler import (
+    PublisherEventCallbacks,
+    SubscriptionEventCallbacks,
+    UnsupportedEventTypeError,
+)
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
@@ -78,12 +82,14 @@ class AnalyzerNode(Node):
             topics.SUMMARY: self.create_publisher(String, topics.SUMMARY, topics.latched_qos()),
             topics.ACK: self.create_publisher(Int64, topics.ACK, topics.latched_qos()),
         }
+        # Per-period outputs go on the wire only while someone listens (as image_transport
+        # does; the matched event says when): three publishes a period are a sixth of the
+        # analyzer's time in playback.  The bag and the summary count every one.
+        self.listeners: dict[str, int] = {}
         for name in self.names:
-            self.pubs[topics.period(name)] = self.create_publisher(
-                Float64, topics.period(name), data)
+            self._lazy_publisher(topics.period(name), data)
             if name != self.names[0]:
-                self.pubs[topics.delay(name)] = self.create_publisher(
-                    Float64, topics.delay(name), data)
+                self._lazy_publisher(topics.delay(name), data)
         self.status: list[Status | None] = [None] * n
         self.lost = [False] * n
         self.impacts = [0] * n
@@ -93,17 +99,15 @@ class AnalyzerNode(Node):
         self.gate: list[int] | None = None
         self.clock_ns = 0
 
-        # The bulk of the traffic, read in batches; statuses (with liveliness) below.
+        # Everything is read in batches; only events (liveliness, matching) take the executor.
         self.taps = RawTaps(self)
         self.taps.add(Header, topics.IMPACTS, self.on_impact, data)
         self.taps.add(Header, topics.CROSSINGS, self.on_crossing, data)
         self.taps.add(Clock, topics.CLOCK, self.on_clock, topics.clock_qos())
-        self.create_subscription(Int64MultiArray, topics.PHOTOGATE_STATUS, self.on_gate, status,
-                                 raw=True)
+        self.taps.add(Int64MultiArray, topics.PHOTOGATE_STATUS, self.on_gate, status)
         for k, name in enumerate(self.names):
-            self.create_subscription(Int64MultiArray, topics.lockstep(name), self._status_cb(k),
-                                     status, raw=True, event_callbacks=SubscriptionEventCallbacks(
-                                         liveliness=self._lost_cb(k)))
+            self.taps.add(Int64MultiArray, topics.lockstep(name), self._status_cb(k), status,
+                          events=SubscriptionEventCallbacks(liveliness=self._lost_cb(k)))
             self.taps.add(Float64MultiArray, topics.motion(name), self._motion_cb(k), data)
         self.order = Sequencer(n, gated=self.with_photogate)
         self.acked = -math.inf
@@ -127,8 +131,21 @@ class AnalyzerNode(Node):
         if self.bag is not None:
             self.bag.write(topic, t_ns, raw)
 
+    def _lazy_publisher(self, topic: str, qos: object) -> None:
+        def matched(info) -> None:  # noqa: ANN001
+            self.listeners[topic] = info.current_count
+
+        try:
+            pub = self.create_publisher(Float64, topic, qos, event_callbacks=(
+                PublisherEventCallbacks(matched=matched)))
+            self.listeners[topic] = pub.get_subscription_count()
+        except UnsupportedEventTypeError:  # an rmw without matched events: always publish
+            pub = self.create_publisher(Float64, topic, qos)
+        self.pubs[topic] = pub
+
     def _publish(self, topic: str, msg: object, t_ns: int) -> None:
-        self.pubs[topic].publish(msg)
+        if self.listeners.get(topic, 1):
+            self.pubs[topic].publish(msg)
         self.counts[topic] = self.counts.get(topic, 0) + 1
         if self.bag is not None:
             self.bag.write(topic, t_ns, serialize_message(msg))
@@ -167,8 +184,7 @@ class AnalyzerNode(Node):
                 self._publish(topics.LOCKED, convert.bool_msg(out.value), t_ns)
 
     def on_clock(self, raw: bytes) -> None:
-        msg = deserialize_message(raw, Clock)
-        self.clock_ns = convert.ns_of(msg.clock)
+        self.clock_ns = convert.parse_clock_cdr(raw)
         self._write(topics.CLOCK, self.clock_ns, raw)
 
     def on_gate(self, raw: bytes) -> None:
@@ -308,8 +324,8 @@ def _json_param(name: str, text: str) -> dict:
 def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
     while not node.finished():
         got = node.taps.take()
-        # Statuses and the gate's progress go through the executor, the bulk does not;
-        # neither waits long for the other (flow control gives the analyzer 100 s of slack).
+        # Events (a lost clock, a new listener) come through the executor; neither waits
+        # long for the other (flow control gives the analyzer 100 s of slack).
         drain(executor, node, 0.0 if got else 0.001)
         if not got:
             node.taps.wait(0.005)

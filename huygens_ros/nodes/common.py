@@ -93,8 +93,8 @@ class RawTaps:
     """Subscriptions the node reads from rcl itself, many messages per wake-up.
 
     The executor hands over one message per spin_once (about 35 us here, most of it its
-    own machinery); a direct take costs a few us.  For bulk topics only: anything with
-    event callbacks (liveliness) stays with the executor.  The readers are ordinary DDS
+    own machinery); a direct take costs a few us.  Their events (liveliness) still go
+    through the executor, as the node's waitables.  The readers are ordinary DDS
     subscriptions of this node, visible in the graph like any other.
     """
 
@@ -104,10 +104,11 @@ class RawTaps:
         self._rclpy = rclpy_implementation
         self.node = node
         self.taps: list[tuple[object, type, Callable[[bytes], None]]] = []
+        self.handlers: list[object] = []
         self._wait_set = None
 
     def add(self, msg_type: type, topic: str, callback: Callable[[bytes], None],
-            qos: object) -> None:
+            qos: object, *, events: object | None = None) -> None:
         from rclpy.type_support import check_is_valid_msg_type
 
         check_is_valid_msg_type(msg_type)  # loads its type support, as create_subscription does
@@ -116,6 +117,11 @@ class RawTaps:
                 self.node.handle, msg_type, topic, qos.get_c_qos_profile(), None)  # type: ignore[attr-defined]
         self.taps.append((handle, msg_type, callback))
         self._wait_set = None
+        if events is not None:  # SubscriptionEventCallbacks, handled as create_subscription does
+            for h in events.create_event_handlers(  # type: ignore[attr-defined]
+                    self.node.default_callback_group, handle, topic):
+                self.node.add_waitable(h)
+                self.handlers.append(h)
 
     def take(self, limit: int = 256) -> int:
         """Hand every waiting message (up to `limit` per topic) to its callback."""
@@ -142,6 +148,10 @@ class RawTaps:
         ws.wait(int(timeout * 1e9))
 
     def destroy(self) -> None:
+        for h in self.handlers:
+            self.node.remove_waitable(h)  # type: ignore[arg-type]
+            h.destroy()  # type: ignore[attr-defined]
+        self.handlers.clear()
         for handle, _, _ in self.taps:
             handle.destroy_when_not_in_use()  # type: ignore[attr-defined]
         self.taps.clear()

@@ -111,6 +111,9 @@ def loop(node: PlayerNode, executor) -> int:  # noqa: ANN001
         if time.monotonic() > deadline:
             node.get_logger().error("the analyzer never subscribed")
             return 3
+    # The C publishers themselves: rclpy's publish() only checks the type again (~10 % of
+    # the player's time, which bounds playback speed).
+    send = {t: p.handle.publish_raw for t, p in node.pubs.items()}
     while True:
         wall0 = time.monotonic()
         for topic, _type, t_ns, raw in node.bag.messages(node.names, start_ns=node.start_ns):
@@ -121,7 +124,7 @@ def loop(node: PlayerNode, executor) -> int:  # noqa: ANN001
                 due = wall0 + (t_ns - node.start_ns) / 1e9 / node.rate
                 while (wait := due - time.monotonic()) > 0:
                     spin(executor, node, min(wait, 0.05))
-            node.pubs[topic].publish(raw)
+            send[topic](raw)
             node.published += 1
             if node.published % 64 == 0:
                 spin(executor, node, 0.0)

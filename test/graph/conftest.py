@@ -175,6 +175,15 @@ class Observer:
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
+    def listen(self, topic: str, msg_type: type) -> list:
+        """Also record `topic`'s `data` values (volatile: from when it matched on)."""
+        from huygens_ros import topics
+
+        got: list = []
+        self.node.create_subscription(msg_type, topic, lambda m: got.append(m.data),
+                                      topics.data_qos())
+        return got
+
     def _spin(self) -> None:
         while not self._stop:
             self.executor.spin_once(timeout_sec=0.05)

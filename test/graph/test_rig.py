@@ -6,6 +6,8 @@ import json
 from pathlib import Path
 
 from conftest import T0, Observer, pair_config, wait_for
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import Float64
 
 from huygens_ros import convert
 from huygens_ros.bag.reader import open_bag
@@ -38,10 +40,13 @@ def test_paper_case_locks_and_matches_the_core(rigs, tmp_path: Path) -> None:
                "--record", str(tmp_path / "bag"), "--summary", str(tmp_path / "s.json"))
     wait_for(lambda: rig.domain is not None, 20, "the rig to announce its domain")
     obs = Observer(rig.domain)
+    delays = obs.listen("/analyzer/delay", Float64)
     try:
         # While it runs: both clocks knock, in simulated time order per clock.
         wait_for(lambda: obs.count("clock_1") > 100 and obs.count("clock_2") > 100, 60,
                  "impacts from both clocks")
+        # The analyzer publishes its per-period outputs once someone listens.
+        wait_for(lambda: len(delays) > 50, 60, "delays from the analyzer")
         stamps = [s for c, s in obs.impacts if c == "clock_1"]
         assert stamps == sorted(stamps)
         assert rig.wait(120) == 0, rig.text[-2000:]
@@ -53,6 +58,11 @@ def test_paper_case_locks_and_matches_the_core(rigs, tmp_path: Path) -> None:
     # The graph's impacts are the core's, bit for bit (same floats, same order).
     got, want = bag_impacts(tmp_path / "bag"), core_impacts(1.5e-4, periods)
     assert got == want
+    # What the listener heard is a stretch of what was recorded, nothing skipped.
+    recorded = [deserialize_message(raw, Float64).data for _, _, _, raw in
+                open_bag(tmp_path / "bag").messages(["/analyzer/delay"])]
+    start = recorded.index(delays[0])
+    assert recorded[start : start + len(delays)] == delays
     # The locked delay agrees with the exact prediction to the photogate's resolution.
     pred = pair["predictions"]["locked_delay_exact"]
     assert abs(pred["measured_minus_predicted"]) < 0.02, pred
