@@ -2,7 +2,8 @@
 
 graph: the full rig (2 clocks, photogate, analyzer) for N periods, timed from the clocks'
 start to the analyzer's summary, beside the floor: the bare round trip of two rclpy
-processes (each simulated period needs at least one round trip between the clocks).
+processes (each simulated period needs at least one round trip between the clocks);
+then the recorded bag played back into the analyzer as fast as possible.
 """
 
 from __future__ import annotations
@@ -113,9 +114,26 @@ def graph(periods: int, *, record: bool, config: str | None) -> dict[str, float]
         run = end - min(stamps) if stamps else total
         size = sum(f.stat().st_size for f in Path(f"{tmp}/bag").glob("*")) if record else 0
         summary = json.loads(Path(f"{tmp}/s.json").read_text())
-    return {"periods": periods, "seconds": run, "total_seconds": total,
-            "periods_per_s": periods / run, "bag_bytes": size,
-            "messages": sum(summary.get("messages", {}).values())}
+        result = {"periods": periods, "seconds": run, "total_seconds": total,
+                  "periods_per_s": periods / run, "bag_bytes": size,
+                  "messages": sum(summary.get("messages", {}).values())}
+        if record:
+            result.update(playback(Path(tmp), summary))
+    return result
+
+
+def playback(tmp: Path, live: dict) -> dict[str, float]:
+    """`play BAG --analyze` of the bag just recorded, as fast as possible, whole command."""
+    cmd = [str(Path(sys.executable).parent / "huygens-rig"), "play", str(tmp / "bag"),
+           "--analyze", "--summary", str(tmp / "p.json")]
+    t0 = time.monotonic()
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    seconds = time.monotonic() - t0
+    if out.returncode != 0:
+        raise RuntimeError(f"playback failed ({out.returncode}): {out.stderr[-500:]}")
+    replayed = json.loads((tmp / "p.json").read_text())
+    same = all(replayed.get(k) == v for k, v in live.items() if k != "run")
+    return {"play_seconds": seconds, "play_same": float(same)}
 
 
 def paper_config() -> str | None:
@@ -162,6 +180,10 @@ def main(argv: list[str] | None = None) -> int:
               f"floor; 250,000 periods would take {250000 / r['periods_per_s']:.0f} s)")
     print(f"recording costs {100 * (1 - rec['periods_per_s'] / plain['periods_per_s']):.1f}% "
           f"of the graph's rate; bag {rec['bag_bytes'] / rec['periods']:.0f} bytes per period")
+    rate = rec["periods"] / rec["play_seconds"]
+    print(f"playback into the analyzer: {rec['periods']} periods in {rec['play_seconds']:.2f} s "
+          f"including ~1.5 s of start-up ({rate:.0f} periods/s); the summary "
+          f"{'equals' if rec['play_same'] else 'DIFFERS FROM'} the live one")
     return 0
 
 
