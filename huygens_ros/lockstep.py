@@ -275,15 +275,7 @@ class ClockProcess:
         if self.end is None and self.periods and self.i != 0 and not self.gone[0]:
             # The run may end at clock 0's next kick; with delays its word of that comes
             # late, so never go past it undelayed.
-            s0 = self.status[0]
-            if s0 is None:
-                return False
-            limit = -INF if s0.promise == NEVER else s0.promise / 1e9
-            if self.seen[0] < self.periods and self.reference_period > 0.0:
-                # Its last kick ends the run, and so may a stop (at periods * reference).
-                limit = max(limit, min(self._next_kick_floor(0),
-                                       self.periods * self.reference_period))
-            if t > limit:
+            if not self._before_the_end(t):
                 return False
         # Every clock counts, coupled to me or not: it can knock one that knocks me.
         for j in range(self.n):
@@ -292,6 +284,35 @@ class ClockProcess:
                 if b < t or (b == t and not kick and j < sender):
                     if self._implicit(j) <= t:
                         return False
+        return True
+
+    def _before_the_end(self, t: float) -> bool:
+        """Whether clock 0's next kick (which may end the run) surely comes at t or later.
+
+        Its promise counts only if it had heard every impact I have; the bound from the
+        impacts covers those I have heard; an impact of a third clock I have not heard
+        cannot reach clock 0 before that clock's next kick plus its travel to clock 0.
+        """
+        s0 = self.status[0]
+        if s0 is None:
+            return False
+        limit = -INF
+        if s0.promise != NEVER and all(s0.seen[k] >= self.seen[k]
+                                       for k in range(self.n) if k != 0):
+            limit = s0.promise / 1e9
+        if self.seen[0] < self.periods and self.reference_period > 0.0:
+            # Its last kick ends the run, and so may a stop (at periods * reference).
+            limit = max(limit, min(self._next_kick_floor(0),
+                                   self.periods * self.reference_period))
+        if t > limit:
+            return False
+        for m in range(1, self.n):
+            if m == self.i:
+                continue
+            arrival = max(self._bound(m), self._implicit(m))  # of its next kick, here
+            to_0 = self.wall_delay[0][m] if self.wall_delay is not None else 0.0
+            if arrival - self.delay[m] + to_0 < t:
+                return False
         return True
 
     def _promise(self) -> int:

@@ -372,3 +372,18 @@ def test_the_impacts_never_promise_more_than_the_next_kick_keeps(noise: float,
             assert floor <= nxt, (j, seen, floor, nxt)
             checked += 1
     assert checked > 1000
+
+
+def test_runs_ending_among_three_delayed_clocks_equal_the_core() -> None:
+    """Clock 3 sits by clock 1, clock 2 far away: a knock from 3 reaches 1 long before
+    any word of it reaches 2, yet 2 must stop exactly where the run ends (randomised)."""
+    rng = np.random.default_rng(12)
+    for _ in range(60):
+        clocks = [ClockParams(omega=PAPER_OMEGA * (1 + rng.uniform(-0.01, 0.01)),
+                              initial_phase=rng.uniform(0, 2 * np.pi), noise=0.3)
+                  for _ in range(3)]
+        wall = WallParams.from_positions([0.0, 600.0, 1.0], float(rng.uniform(0.01, 0.05)))
+        periods, seed = int(rng.integers(5, 40)), int(rng.integers(0, 1000))
+        ref = core_stamps(clocks, wall, periods=periods, seed=seed)
+        for order in (None, [1, 1, 1, 2, 0], [2, 1, 0]):
+            assert lockstep(clocks, wall, periods=periods, seed=seed, order=order) == ref
