@@ -38,11 +38,11 @@ from huygens_ros.lockstep import DONE, RETIRED, RUNNING, Status
 from huygens_ros.nodes.common import (
     RawTaps,
     clock_names,
-    drain,
     flush_publishers,
     param,
     require,
     run_node,
+    spin,
 )
 from huygens_ros.sequencer import CROSSING, Sequencer
 
@@ -113,7 +113,6 @@ class AnalyzerNode(Node):
         self.acked = -math.inf
         self._moved = True  # motion or photogate progress since the last tick
         self.reported = False
-        self.callbacks = 0  # executor callbacks, for drain()
         self.started = time.monotonic()
         self._next_progress = self.started + 2.0
 
@@ -188,7 +187,6 @@ class AnalyzerNode(Node):
         self._write(topics.CLOCK, self.clock_ns, raw)
 
     def on_gate(self, raw: bytes) -> None:
-        self.callbacks += 1
         msg = deserialize_message(raw, Int64MultiArray)
         self.gate = list(msg.data)
         self._moved = True
@@ -200,7 +198,6 @@ class AnalyzerNode(Node):
         n = len(self.names)
 
         def cb(raw: bytes) -> None:
-            self.callbacks += 1
             s = convert.parse_status_cdr(raw, n)
             before = self.status[k]
             self.status[k] = s
@@ -326,7 +323,7 @@ def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
         got = node.taps.take()
         # Events (a lost clock, a new listener) come through the executor; neither waits
         # long for the other (flow control gives the analyzer 100 s of slack).
-        drain(executor, node, 0.0 if got else 0.001)
+        spin(executor, node, 0.0 if got else 0.001)
         if not got:
             node.taps.wait(0.005)
         node.tick()
