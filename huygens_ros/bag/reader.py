@@ -290,6 +290,7 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
 _CHUNK_HEAD = struct.Struct("<BQQQQII")  # opcode, length, start, end, size, crc, name length
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log, publish
 _INDEX_HEAD = struct.Struct("<BQHI")  # opcode, length, channel, entries' byte length
+_MESSAGE_OPCODE = int(Opcode.MESSAGE)
 
 
 def _chunk_data(record: bytes) -> bytes:
@@ -328,12 +329,14 @@ def _scan_chunk(
         stop = pos + 9 + length
         if stop > end:
             raise McapError("record overruns its chunk")
-        if opcode == Opcode.MESSAGE:
-            channel, log_time, payload = _message_at(data, pos)
+        if opcode == _MESSAGE_OPCODE:  # inline _message_at: this loop is playback's pace
+            if length < 22:
+                raise McapError(f"no whole message record at chunk byte {pos}")
+            _, _, channel, _, log_time, _ = _MESSAGE_HEAD.unpack_from(data, pos)
             if (channels is None or channel in channels) and (
                 start_ns is None or log_time >= start_ns
             ):
-                out.append((log_time, pos, channel, payload))
+                out.append((log_time, pos, channel, data[pos + 31 : stop]))
         pos = stop
     return out
 

@@ -174,13 +174,14 @@ class AnalyzerNode(Node):
 
     def _emit(self, outputs: list) -> None:  # noqa: ANN001
         for out in outputs:
-            t_ns = convert.ns_round(out.t)
-            if out.kind == "period":
-                self._publish(topics.period(out.clock), convert.float_msg(out.value), t_ns)
-            elif out.kind == "delay":
-                self._publish(topics.delay(out.clock), convert.float_msg(out.value), t_ns)
-            elif out.kind == "locked":
-                self._publish(topics.LOCKED, convert.bool_msg(out.value), t_ns)
+            if out.kind == "locked":
+                self._publish(topics.LOCKED, convert.bool_msg(out.value), convert.ns_round(out.t))
+                continue
+            topic = topics.period(out.clock) if out.kind == "period" else topics.delay(out.clock)
+            if self.bag is None and not self.listeners.get(topic, 1):
+                self.counts[topic] = self.counts.get(topic, 0) + 1  # no one to hear or keep it
+                continue
+            self._publish(topic, convert.float_msg(out.value), convert.ns_round(out.t))
 
     def on_clock(self, raw: bytes) -> None:
         self.clock_ns = convert.parse_clock_cdr(raw)

@@ -126,7 +126,7 @@ def loop(node: PlayerNode, executor) -> int:  # noqa: ANN001
                     spin(executor, node, min(wait, 0.05))
             send[topic](raw)
             node.published += 1
-            if node.published % 64 == 0:
+            if node.published % 256 == 0:  # acks come every ~500 messages; a spin costs ~170 us
                 spin(executor, node, 0.0)
         if not node.loop:
             break
