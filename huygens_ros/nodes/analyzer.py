@@ -320,11 +320,16 @@ def _json_param(name: str, text: str) -> dict:
 
 
 def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
+    events_due = 0.0
     while not node.finished():
         got = node.taps.take()
-        # Events (a lost clock, a new listener) come through the executor; neither waits
-        # long for the other (flow control gives the analyzer 100 s of slack).
-        spin(executor, node, 0.0 if got else 0.001)
+        # Events (a lost clock, a new listener) come through the executor: when idle, or
+        # every 10 ms when busy (an empty spin_once costs ~60 us here).  Neither waits
+        # long for the other; flow control gives the analyzer 100 s of slack.
+        now = time.monotonic()
+        if not got or now >= events_due:
+            spin(executor, node, 0.0 if got else 0.001)
+            events_due = now + 0.01
         if not got:
             node.taps.wait(0.005)
         node.tick()

@@ -15,7 +15,6 @@ from huygens_ros.errors import ParameterError
 from huygens_ros.lockstep import DONE, ClockProcess, check_delays
 from huygens_ros.nodes.common import (
     clock_names,
-    drain,
     flush_publishers,
     index_of,
     param,
@@ -209,7 +208,7 @@ def loop(node: ClockNode, executor) -> int:  # noqa: ANN001
             break
         # A short wait first: a peer's impact usually frees the next kick by itself; only
         # if nothing comes does the status go out (see lockstep).
-        drain(executor, node, node.quiet if not quiet or node.rate > 0.0 else 0.05)
+        spin(executor, node, node.quiet if not quiet or node.rate > 0.0 else 0.05)
         quiet = node.callbacks == before
     return 0
 

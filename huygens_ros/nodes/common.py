@@ -75,20 +75,6 @@ def spin(executor, node: Node, timeout: float) -> None:  # noqa: ANN001
     executor.spin_once(timeout_sec=timeout)
 
 
-def drain(executor, node: Node, timeout: float) -> None:  # noqa: ANN001
-    """Wait up to `timeout` for a callback, then take every one already waiting.
-
-    A peer publishes its impact and its status back to back; taking both before the
-    protocol runs saves a status message per kick.
-    """
-    spin(executor, node, timeout)
-    for _ in range(64):
-        before = node.callbacks
-        executor.spin_once(timeout_sec=0.0)
-        if node.callbacks == before:
-            return
-
-
 class RawTaps:
     """Subscriptions the node reads from rcl itself, many messages per wake-up.
 
