@@ -104,11 +104,13 @@ class AnalyzerNode(Node):
         self.taps.add(Header, topics.IMPACTS, self.on_impact, data)
         self.taps.add(Header, topics.CROSSINGS, self.on_crossing, data)
         self.taps.add(Clock, topics.CLOCK, self.on_clock, topics.clock_qos())
-        self.taps.add(Int64MultiArray, topics.PHOTOGATE_STATUS, self.on_gate, status)
         for k, name in enumerate(self.names):
             self.taps.add(Int64MultiArray, topics.lockstep(name), self._status_cb(k), status,
                           events=SubscriptionEventCallbacks(liveliness=self._lost_cb(k)))
             self.taps.add(Float64MultiArray, topics.motion(name), self._motion_cb(k), data)
+        # The gate's progress releases crossings, so a stop that came before it (a status
+        # already here) must be in the sequencer first.
+        self.taps.add(Int64MultiArray, topics.PHOTOGATE_STATUS, self.on_gate, status, last=True)
         self.order = Sequencer(n, gated=self.with_photogate)
         self.acked = -math.inf
         self._moved = True  # motion or photogate progress since the last tick
@@ -260,10 +262,17 @@ class AnalyzerNode(Node):
         delay = "n/a" if d is None else f"{d:+.3f}"
         return f"period {kicks}  t = {sim:.0f} s  sim/real = {ratio:.0f}x  delay = {delay} periods"
 
+    def missing(self) -> dict[str, tuple[int, int]]:
+        """Playback: topics still short of what the player said it would send (got, of)."""
+        return {t: (self.counts.get(t, 0), n) for t, n in self.expect.items()
+                if self.counts.get(t, 0) < n}
+
+    def player_gone(self) -> bool:
+        return all(self.count_publishers(t) == 0 for t in self.expect)
+
     def finished(self) -> bool:
-        for topic, n in self.expect.items():
-            if self.counts.get(topic, 0) < n:
-                return False
+        if self.missing():
+            return False
         for k, s in enumerate(self.status):
             if self.lost[k]:
                 continue
@@ -321,6 +330,7 @@ def _json_param(name: str, text: str) -> dict:
 
 def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
     events_due = 0.0
+    idle_since = None
     while not node.finished():
         got = node.taps.take()
         # Events (a lost clock, a new listener) come through the executor: when idle, or
@@ -332,6 +342,15 @@ def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
             events_due = now + 0.01
         if not got:
             node.taps.wait(0.005)
+            idle_since = idle_since or now
+            if node.expect and now - idle_since > 3.0 and node.player_gone():
+                # Never wait for ever on a playback that lost messages: say what is short.
+                short = ", ".join(f"{t} {g} of {n}" for t, (g, n) in node.missing().items())
+                node.get_logger().error(f"the player is gone with messages missing: {short}")
+                node.finish(complete=False)
+                return 1
+        else:
+            idle_since = None
         node.tick()
     node.taps.take()  # a tick that overtook the last status on the wire still counts
     node.finish()

@@ -90,18 +90,21 @@ class RawTaps:
         self._rclpy = rclpy_implementation
         self.node = node
         self.taps: list[tuple[object, type, Callable[[bytes], None]]] = []
+        self.late: list[tuple[object, type, Callable[[bytes], None]]] = []
         self.handlers: list[object] = []
         self._wait_set = None
 
     def add(self, msg_type: type, topic: str, callback: Callable[[bytes], None],
-            qos: object, *, events: object | None = None) -> None:
+            qos: object, *, events: object | None = None, last: bool = False) -> None:
+        """`last`: its messages are taken first in a pass and handed over at its end, so
+        whatever arrived before them has been handed over first (as an executor would)."""
         from rclpy.type_support import check_is_valid_msg_type
 
         check_is_valid_msg_type(msg_type)  # loads its type support, as create_subscription does
         with self.node.handle:
             handle = self._rclpy.Subscription(
                 self.node.handle, msg_type, topic, qos.get_c_qos_profile(), None)  # type: ignore[attr-defined]
-        self.taps.append((handle, msg_type, callback))
+        (self.late if last else self.taps).append((handle, msg_type, callback))
         self._wait_set = None
         if events is not None:  # SubscriptionEventCallbacks, handled as create_subscription does
             for h in events.create_event_handlers(  # type: ignore[attr-defined]
@@ -110,26 +113,35 @@ class RawTaps:
                 self.handlers.append(h)
 
     def take(self, limit: int = 256) -> int:
-        """Hand every waiting message (up to `limit` per topic) to its callback."""
-        n = 0
-        for handle, msg_type, callback in self.taps:
-            with handle:  # type: ignore[attr-defined]
-                for _ in range(limit):
-                    got = handle.take_message(msg_type, True)  # type: ignore[attr-defined]
-                    if got is None:
-                        break
-                    callback(got[0])
+        """Hand every waiting message to its callback, topic by topic `limit` at a time.
+
+        All of them, not `limit` of each: a topic of one message per 8 periods (motion)
+        must not run ahead of one of two per period (impacts), or the flow control that
+        follows it would let the denser queue overflow.
+        """
+        total = 0
+        while True:
+            held = [(callback, raw) for handle, msg_type, callback in self.late
+                    for raw in _take(handle, msg_type, limit)]
+            n = len(held)
+            for handle, msg_type, callback in self.taps:
+                for raw in _take(handle, msg_type, limit):
+                    callback(raw)
                     n += 1
-        return n
+            for callback, raw in held:
+                callback(raw)
+            total += n
+            if n == 0:
+                return total
 
     def wait(self, timeout: float) -> None:
         """Block until a tap has data or `timeout` s pass."""
         ws = self._wait_set
         if ws is None:
             ws = self._wait_set = self._rclpy.WaitSet(
-                len(self.taps), 0, 0, 0, 0, 0, self.node.context.handle)
+                len(self.taps) + len(self.late), 0, 0, 0, 0, 0, self.node.context.handle)
         ws.clear_entities()
-        for handle, _, _ in self.taps:
+        for handle, _, _ in self.taps + self.late:
             ws.add_subscription(handle)
         ws.wait(int(timeout * 1e9))
 
@@ -138,9 +150,21 @@ class RawTaps:
             self.node.remove_waitable(h)  # type: ignore[arg-type]
             h.destroy()  # type: ignore[attr-defined]
         self.handlers.clear()
-        for handle, _, _ in self.taps:
+        for handle, _, _ in self.taps + self.late:
             handle.destroy_when_not_in_use()  # type: ignore[attr-defined]
         self.taps.clear()
+        self.late.clear()
+
+
+def _take(handle, msg_type: type, limit: int) -> list[bytes]:  # noqa: ANN001
+    out = []
+    with handle:
+        for _ in range(limit):
+            got = handle.take_message(msg_type, True)
+            if got is None:
+                break
+            out.append(got[0])
+    return out
 
 
 def flush_publishers(publishers, seconds: float = 3.0) -> None:  # noqa: ANN001

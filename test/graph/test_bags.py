@@ -103,6 +103,35 @@ def test_playback_gives_the_live_summary(recorded: Path) -> None:
     assert live["stops"][0]["clock"] == "clock_2"
 
 
+def test_a_playback_short_of_its_count_ends_instead_of_waiting(tmp_path: Path,
+                                                               recorded: Path) -> None:
+    """If the player ever left messages undelivered, the analyzer says so and exits."""
+    from huygens_ros import config
+    from huygens_ros.processes import Processes
+    from huygens_ros.ros_env import DomainLease, ros_defaults
+
+    summary = tmp_path / "s.json"
+    nodes = {
+        "player": {"bag": str(recorded / "bag"), "with_analyzer": True},
+        "analyzer": {"clocks": 2, "photogate_paces": False, "summary_file": str(summary),
+                     "expect_counts": json.dumps({topics.IMPACTS: 10**9})},  # never met
+    }
+    params = tmp_path / "params.yaml"
+    config.write(params, nodes)
+    with DomainLease() as lease:
+        procs = Processes({**ros_defaults(env()), "ROS_DOMAIN_ID": str(lease.domain_id)})
+        try:
+            analyzer = procs.start("analyzer", "analyzer", params)
+            player = procs.start("player", "player", params)
+            wait_for(lambda: player.proc.poll() is not None, 60, "the player to finish")
+            assert player.proc.returncode == 0
+            wait_for(lambda: analyzer.proc.poll() is not None, 30, "the analyzer to give up")
+            assert analyzer.proc.returncode == 1
+        finally:
+            procs.stop()
+    assert json.loads(summary.read_text())["complete"] is False
+
+
 def test_bad_bags_get_one_clear_line(tmp_path: Path, recorded: Path) -> None:
     junk = tmp_path / "junk"
     junk.mkdir()
