@@ -34,7 +34,7 @@ from typing import NoReturn
 
 import numpy as np
 
-from huygens_ros import theory
+from huygens_ros import cli_args, theory
 from huygens_ros.errors import HuygensError
 from huygens_ros.params import (
     PAPER_H,
@@ -132,24 +132,8 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1: {text!r}")
-    return value
-
-
-def _number(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
-    return value
+_positive_int = cli_args.integer(1)
+_number = cli_args.number()
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -12,7 +12,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from huygens_ros import __version__, config, theory
+from huygens_ros import __version__, cli_args, config, theory
 from huygens_ros.errors import HuygensError
 from huygens_ros.params import ClockParams
 from huygens_ros.processes import Processes
@@ -24,24 +24,8 @@ class UsageError(HuygensError):
     """Bad command-line arguments (exit code 2)."""
 
 
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{v} must be >= 0")
-    return v
-
-
-def _rate(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if not (v >= 0.0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"{v} must be >= 0 (0 = as fast as possible)")
-    return v
+_count = cli_args.integer(0)
+_rate = cli_args.number(0.0, " (0 = as fast as possible)")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
