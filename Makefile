@@ -27,8 +27,10 @@ demo: install
 test: install
 	$(BIN)/pytest -q test
 
+# Ruff, then mypy (its files and per-module strictness are in pyproject.toml).
 lint: install
 	$(BIN)/ruff check huygens_ros test
+	$(BIN)/mypy
 
 bench: install
 	$(BIN)/huygens-rig bench core

@@ -30,12 +30,13 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
-from typing import NoReturn
+from typing import NoReturn, TypeVar
 
 import numpy as np
 
 from huygens_ros import cli_args, theory
 from huygens_ros.errors import HuygensError
+from huygens_ros.fast import simulate
 from huygens_ros.params import (
     PAPER_H,
     PAPER_MU,
@@ -44,11 +45,7 @@ from huygens_ros.params import (
     ClockParams,
     WallParams,
 )
-
-try:
-    from huygens_ros.fast import simulate
-except ImportError:  # the C kernel's wrapper is not there yet: the reference, bit-identical
-    from huygens_ros.wall import simulate
+from huygens_ros.wall import Run
 
 TAIL = 0.25
 END = 0.05
@@ -64,7 +61,9 @@ FIELDS = (
 )
 
 
-def pair_run(eps: float, alpha: float, periods: int, noise: float = 0.0, seed: int = 0):
+def pair_run(
+    eps: float, alpha: float, periods: int, noise: float = 0.0, seed: int = 0
+) -> Run:
     """One run of the paper's pair (clock 1 fast by eps, clock 2 at 0.8*pi)."""
     clocks = (
         ClockParams(omega=PAPER_OMEGA + eps, noise=noise),
@@ -195,19 +194,22 @@ class _Progress:
         sys.stderr.flush()
 
 
+_T = TypeVar("_T")
+
+
 def run_tasks(
     executor: Executor,
-    tasks: Sequence[tuple[Callable[..., object], tuple[object, ...]]],
+    tasks: Sequence[tuple[Callable[..., _T], tuple[object, ...]]],
     on_done: Callable[[int], None] | None = None,
-) -> list[object]:
+) -> list[_T]:
     """Submit independent tasks, gather results in submission order, report progress."""
     futures = {executor.submit(fn, *args): k for k, (fn, args) in enumerate(tasks)}
-    results: list[object] = [None] * len(futures)
+    results: dict[int, _T] = {}
     for done, fut in enumerate(as_completed(futures), start=1):
         results[futures[fut]] = fut.result()
         if on_done is not None:
             on_done(done)
-    return results
+    return [results[k] for k in range(len(futures))]
 
 
 def write_csv(path: str, rows: Sequence[dict[str, object]]) -> None:
@@ -295,7 +297,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.makedirs(args.out, exist_ok=True)
     except OSError as exc:
         parser.error(f"--out: {exc}")
-    tasks: list[tuple[Callable[..., object], tuple[object, ...]]] = [
+    tasks: list[tuple[Callable[..., dict[str, object]], tuple[object, ...]]] = [
         (cell, (float(a), float(e), int(args.periods), float(rho), int(s)))
         for rho in args.noise for s in args.seed for e in epss for a in alphas
     ]
@@ -305,12 +307,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         with ProcessPoolExecutor(max_workers=args.workers or os.cpu_count()) as pool:
             # The overlay curve first, uncounted: a few seconds of theory, then the cells.
             curve_futures = [pool.submit(fn, *fargs) for fn, fargs in curve_tasks]
-            results = run_tasks(pool, tasks, _Progress(len(tasks)))
+            rows = run_tasks(pool, tasks, _Progress(len(tasks)))
             curve = [f.result() for f in curve_futures]
     except HuygensError as exc:
         sys.stderr.write(f"{parser.prog}: error: {exc}\n")
         return 2
-    rows = [r for r in results if isinstance(r, dict)]
     csv_path = os.path.join(args.out, "lockmap.csv")
     png_path = os.path.join(args.out, "lockmap.png")
     write_csv(csv_path, rows)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
+from typing import cast
 
 Arc = tuple[float, float, float, float, float, float]  # t0, t1, centre, q0, v0, omega
 ARC_FIELDS = 6
@@ -55,4 +56,6 @@ def flatten(arcs: Sequence[Arc]) -> list[float]:
 def unflatten(data: Sequence[float]) -> list[Arc]:
     if len(data) % ARC_FIELDS:
         raise ValueError(f"motion data has {len(data)} numbers, not a multiple of {ARC_FIELDS}")
-    return [tuple(data[i : i + ARC_FIELDS]) for i in range(0, len(data), ARC_FIELDS)]  # type: ignore[misc]
+    # Whole arcs only (checked above): each slice is exactly the six fields of an Arc.
+    arcs = [tuple(data[i : i + ARC_FIELDS]) for i in range(0, len(data), ARC_FIELDS)]
+    return cast("list[Arc]", arcs)

@@ -24,6 +24,7 @@ from collections import Counter
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from typing import TypedDict
 
 import numpy as np
 
@@ -51,7 +52,8 @@ def smooth(delay: np.ndarray, window: int = WINDOW) -> np.ndarray:
     if len(delay) < window:
         return np.array([float(np.mean(delay))])
     c = np.cumsum(np.concatenate([[0.0], delay]))
-    return (c[window:] - c[:-window]) / window
+    mean: np.ndarray = (c[window:] - c[:-window]) / window
+    return mean
 
 
 def track_levels(mean: np.ndarray, offset: float = OFFSET) -> np.ndarray:
@@ -88,7 +90,24 @@ def levels(delay: np.ndarray, *, window: int = WINDOW, min_plateau: int = MIN_PL
     )
 
 
-def case(eps: float, periods: int, seed: int, alpha: float, rho: float) -> dict[str, object]:
+class Case(TypedDict):
+    """One run's level statistics, as :func:`case` returns them."""
+
+    eps: float
+    seed: int
+    periods: int
+    alpha: float
+    rho: float
+    plateaus: int
+    jumps: Counter[int]  # jump size -> how many
+    forward: int
+    back: int
+    net: float
+    jitter: float
+    delay: np.ndarray | None  # the delay record, kept for seed 0 only (for the figure)
+
+
+def case(eps: float, periods: int, seed: int, alpha: float, rho: float) -> Case:
     """One noisy run of the paper's pair and its level statistics (a top-level task)."""
     delay = pair_run(eps, alpha, periods, rho, seed).delay_periods
     lv = levels(delay)
@@ -102,7 +121,7 @@ def case(eps: float, periods: int, seed: int, alpha: float, rho: float) -> dict[
     }
 
 
-def plot(path: str, results: Sequence[dict[str, object]]) -> None:
+def plot(path: str, results: Sequence[Case]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -140,13 +159,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     tasks = [(case, (e, args.periods, s, args.alpha, args.rho)) for e in args.eps
              for s in args.seeds]
     with ProcessPoolExecutor(max_workers=args.workers or os.cpu_count()) as pool:
-        results = [r for r in run_tasks(pool, tasks) if isinstance(r, dict)]
+        results = run_tasks(pool, tasks)
     print(f"{'eps':<9}  {'seed':>4}  {'plateaus':>8}  {'jumps (size:count)':<34}  "
           f"{'escapes fwd/back':>16}  {'net':>6}  jitter")
     for r in results:
-        jumps = " ".join(f"{k:+d}:{v}" for k, v in sorted(r["jumps"].items())) or "-"
+        sizes = " ".join(f"{k:+d}:{v}" for k, v in sorted(r["jumps"].items())) or "-"
         esc = f"{r['forward']}/{r['back']}"
-        print(f"{r['eps']:<9.3g}  {r['seed']:>4}  {r['plateaus']:>8}  {jumps:<34}  "
+        print(f"{r['eps']:<9.3g}  {r['seed']:>4}  {r['plateaus']:>8}  {sizes:<34}  "
               f"{esc:>16}  {r['net']:>6.1f}  {r['jitter']:.3f}")
     if len(args.seeds) > 1:
         print(f"\ntotals over seeds {' '.join(map(str, args.seeds))}:")

@@ -40,7 +40,7 @@ _MOTION = re.compile(r"^/([^/]+)/motion$")
 ARC_FIELDS = 6  # t0, t1, centre, q0, v0, omega
 # Half-swings, kicks and the neighbours' impulses: a cycle has a handful of arcs.
 ARCS_PER_CYCLE = 40
-NS = 1e-9
+SECONDS_PER_NS = 1e-9
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -174,7 +174,7 @@ def _collect(bag: BagReader) -> dict[str, Any]:
             wanted.append(topic)
     if wanted:
         for topic, msgtype, t_ns, raw in bag.messages(wanted):
-            t = t_ns * NS
+            t = t_ns * SECONDS_PER_NS
             if topic == SUMMARY_TOPIC:
                 summary = (t, _value(msgtype, raw))
             elif topic == LOCKED_TOPIC:
@@ -222,7 +222,8 @@ def _last_arcs(bag: BagReader, topic: str, cycles: int) -> np.ndarray | None:
             t_end = arcs[:, 1].max()
             span = cycles * 2 * math.pi / float(np.median(arcs[:, 5]))
             if len(arcs) == limit or arcs[:, 0].min() <= t_end - span or start <= first:
-                return arcs[arcs[:, 1] > t_end - span]
+                last: np.ndarray = arcs[arcs[:, 1] > t_end - span]
+                return last
         elif start <= first:
             return None
         window_ns *= 4
@@ -236,7 +237,7 @@ def _stops(bag: BagReader, data: dict[str, Any]) -> dict[str, float]:
         for stop in summary["stops"]:
             if isinstance(stop, dict) and isinstance(stop.get("t"), (int, float)):
                 stops[str(stop.get("clock"))] = float(stop["t"])
-    end = (bag.end_ns or 0) * NS
+    end = (bag.end_ns or 0) * SECONDS_PER_NS
     for clock, (times, values) in data["periods"].items():
         if clock in stops or len(times) < 3:
             continue
@@ -262,7 +263,7 @@ def _print_overview(bag: BagReader, data: dict[str, Any]) -> None:
     print(f"bag: {bag.path}")
     print(
         f"  {bag.message_count} messages on {len(bag.topics)} topics, "
-        f"{bag.duration_ns * NS:.3f} s of simulated time"
+        f"{bag.duration_ns * SECONDS_PER_NS:.3f} s of simulated time"
     )
     for name, info in sorted(bag.topics.items()):
         print(f"    {name:<34} {info.msgtype:<32} {info.count:>9}")
@@ -428,7 +429,8 @@ def _phase_figure(out: Path, clock: str, arcs: np.ndarray, cycles: int) -> Path:
 def _end_velocity(arcs: np.ndarray) -> np.ndarray:
     t0, t1, centre, q0, v0, w = arcs.T
     s = t1 - t0
-    return -(q0 - centre) * w * np.sin(w * s) + v0 * np.cos(w * s)
+    v: np.ndarray = -(q0 - centre) * w * np.sin(w * s) + v0 * np.cos(w * s)
+    return v
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ Nothing here imports the core: it is an independent statement of the same physic
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -311,7 +312,7 @@ def locked_phase_selfconsistent(
     return phi % TWO_PI
 
 
-def _argmax(f, lo: float, hi: float, n: int = 32) -> float:
+def _argmax(f: Callable[[float], float], lo: float, hi: float, n: int = 32) -> float:
     """Maximiser of f on [lo, hi]: a grid, then golden section around the best point."""
     grid = np.linspace(lo, hi, n + 1)
     k = int(np.argmax([f(float(x)) for x in grid]))
@@ -427,7 +428,11 @@ class LockedState:
         return self.rate < 1.0
 
 
-def _jacobian(f, x: np.ndarray, step: np.ndarray) -> np.ndarray | None:
+# A map of the state vector; None where the state leaves the map's domain.
+_VectorMap = Callable[[np.ndarray], np.ndarray | tuple[float, ...] | None]
+
+
+def _jacobian(f: _VectorMap, x: np.ndarray, step: np.ndarray) -> np.ndarray | None:
     cols = []
     for k in range(len(x)):
         dx = np.zeros_like(x)
@@ -439,7 +444,10 @@ def _jacobian(f, x: np.ndarray, step: np.ndarray) -> np.ndarray | None:
     return np.array(cols).T
 
 
-def _newton(f, x0: np.ndarray, step: np.ndarray, tol: float = 1e-13) -> np.ndarray | None:
+def _newton(
+    f: Callable[[np.ndarray], np.ndarray | None], x0: np.ndarray, step: np.ndarray,
+    tol: float = 1e-13,
+) -> np.ndarray | None:
     """Root of f by Newton with a central-difference Jacobian; None if it fails."""
     x = np.array(x0, dtype=float)
     for _ in range(60):
@@ -458,7 +466,8 @@ def _newton(f, x0: np.ndarray, step: np.ndarray, tol: float = 1e-13) -> np.ndarr
         x = x + lam * dx
         if np.all(np.abs(dx) <= tol * np.maximum(1.0, np.abs(x))):
             return x
-    return x if f(x) is not None and np.max(np.abs(f(x))) < 1e-10 else None
+    fx = f(x)
+    return x if fx is not None and np.max(np.abs(fx)) < 1e-10 else None
 
 
 def _initial_guess(pair: Pair) -> tuple[float, float, float] | None:
@@ -511,18 +520,6 @@ def locked_phase_exact(
     return state.phi if state is not None and state.stable else None
 
 
-def locked_amplitude_exact(
-    eps: float,
-    alpha: float,
-    mu: float = PAPER_MU,
-    h: float = PAPER_H,
-    omega: float = PAPER_OMEGA,
-) -> tuple[float, float] | None:
-    """Post-kick velocities (v1, v2) of the locked pair; None if it does not lock."""
-    state = locked_state_exact(Pair(eps, alpha, mu, h, omega))
-    return (state.v1, state.v2) if state is not None and state.stable else None
-
-
 def amplitudes_at(phi: float, pair: Pair) -> tuple[float, float] | None:
     """Amplitude fixed point (v1, v2) of the exact map with the phase held at phi.
 
@@ -564,7 +561,7 @@ def _max_phase_step(pair: Pair) -> float:
     return f(_argmax(f, 0.02 * math.pi, 0.98 * math.pi))
 
 
-def _secant_root(f, x0: float, x1: float, tol: float) -> float:
+def _secant_root(f: Callable[[float], float], x0: float, x1: float, tol: float) -> float:
     """Root of a nearly linear f by the secant method (f is the lock margin)."""
     f0, f1 = f(x0), f(x1)
     for _ in range(30):

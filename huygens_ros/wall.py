@@ -56,7 +56,8 @@ class Run:
     @property
     def phase_difference(self) -> np.ndarray:
         """phi = Phi_2 - Phi_1 (paper's sign) at clock 1's kicks, for the first pair."""
-        return self.phase[:, 1] - self.phase[:, 0]
+        phi: np.ndarray = self.phase[:, 1] - self.phase[:, 0]
+        return phi
 
     @property
     def delay_periods(self) -> np.ndarray:

@@ -7,6 +7,7 @@ import json
 import math
 import time
 from functools import cache
+from typing import Any
 
 import numpy as np
 import pytest
@@ -66,7 +67,9 @@ def feed(a: Analyzer, ev: list[tuple[float, str, str]]) -> list[Output]:
     return out
 
 
-def analyse(ev: list[tuple[float, str, str]], **kw) -> tuple[dict, list[Output]]:
+def analyse(
+    ev: list[tuple[float, str, str]], **kw: Any
+) -> tuple[dict[str, Any], list[Output]]:
     a = Analyzer(NAMES, **kw)
     out = feed(a, ev)
     return a.summary(), out
@@ -83,7 +86,7 @@ def delays(out: list[Output]) -> np.ndarray:
 
 
 # -- locked, exact ------------------------------------------------------------------------
-def test_locked_exact_plateau_matches_the_run():
+def test_locked_exact_plateau_matches_the_run() -> None:
     r = run(1.5e-4)
     s, out = analyse(events(r), predictions={
         "locked_delay_paper": paper_locked_delay(1.5e-4),
@@ -113,7 +116,7 @@ def test_locked_exact_plateau_matches_the_run():
     assert [o.value for o in changes] == [True]
 
 
-def test_delay_definition_is_the_runs_delay_unwrapped():
+def test_delay_definition_is_the_runs_delay_unwrapped() -> None:
     r = run(1.5e-4)
     d = delays(analyse(events(r))[1])
     # D_k pairs the k-th crossings (k >= 1): compare with the run at clock 1's k-th kick.
@@ -134,7 +137,7 @@ def test_delay_definition_is_the_runs_delay_unwrapped():
     assert d[-1] > 10.0 and np.all(np.diff(d) > -1e-3)  # grows, never wraps back
 
 
-def test_running_period_is_mean_of_last_window_periods():
+def test_running_period_is_mean_of_last_window_periods() -> None:
     r = run(1.5e-4)
     a = Analyzer(NAMES, window=100)
     x = r.kicks[0] + GATE_OFFSET
@@ -144,7 +147,7 @@ def test_running_period_is_mean_of_last_window_periods():
 
 
 # -- slipping --------------------------------------------------------------------------------
-def test_slipping_pair_never_locks():
+def test_slipping_pair_never_locks() -> None:
     r = run(3e-3)
     s, out = analyse(events(r))
     p = s["pairs"]["clock_2"]
@@ -157,7 +160,7 @@ def test_slipping_pair_never_locks():
 
 
 @pytest.mark.parametrize("eps", [3e-3, 1.5e-4])
-def test_free_uncoupled_drift_rate(eps):
+def test_free_uncoupled_drift_rate(eps: float) -> None:
     r = run(eps, alpha=0.0)
     s, _ = analyse(events(r), predictions={"drift_rate_free": 2 * eps / OMEGA})
     p = s["pairs"]["clock_2"]
@@ -172,7 +175,7 @@ def test_free_uncoupled_drift_rate(eps):
 
 
 # -- timing jitter ---------------------------------------------------------------------------
-def test_one_ms_jitter_changes_nothing_that_matters():
+def test_one_ms_jitter_changes_nothing_that_matters() -> None:
     r = run(1.5e-4)
     exact = analyse(events(r))[0]["pairs"]["clock_2"]
     s, _ = analyse(events(r, jitter=1e-3))
@@ -194,7 +197,7 @@ def test_one_ms_jitter_changes_nothing_that_matters():
 
 
 # -- the paper's noise -----------------------------------------------------------------------
-def test_paper_noise_plateaus_and_jumps():
+def test_paper_noise_plateaus_and_jumps() -> None:
     r = run(1.5e-4, periods=30000, rho=0.093, seed=2)
     s, _ = analyse(events(r, jitter=1e-3), predictions={
         "locked_delay_paper": paper_locked_delay(1.5e-4)})
@@ -217,7 +220,7 @@ def test_paper_noise_plateaus_and_jumps():
 
 
 # -- stops -----------------------------------------------------------------------------------
-def test_stopped_clock():
+def test_stopped_clock() -> None:
     r = run(1.5e-4, stop2=6000)
     s, out = analyse(events(r, impacts=True))
     (stop,) = s["stops"]
@@ -240,7 +243,7 @@ def test_stopped_clock():
     assert s["clocks"]["clock_2"]["stopped"]
 
 
-def test_lost_clock_is_detected_from_silence_then_named_by_the_node():
+def test_lost_clock_is_detected_from_silence_then_named_by_the_node() -> None:
     r = run(1.5e-4, stop2=6000)
     a = Analyzer(NAMES, lost_after=50)
     out = feed(a, events(r, impacts=True, stop=False))
@@ -257,7 +260,7 @@ def test_lost_clock_is_detected_from_silence_then_named_by_the_node():
 
 
 # -- imperfect inputs ------------------------------------------------------------------------
-def test_missed_and_double_crossings():
+def test_missed_and_double_crossings() -> None:
     r = run(1.5e-4)
     ev = events(r, drop=(3000, 3001, 7000))
     i = next(j for j, e in enumerate(ev) if e[0] > 5000.0 and e[2] == "clock_2")
@@ -270,7 +273,7 @@ def test_missed_and_double_crossings():
     assert np.max(np.abs(np.diff(delays(out)[1000:]))) < 0.01  # no phantom cycle
 
 
-def test_input_errors():
+def test_input_errors() -> None:
     a = Analyzer(NAMES)
     with pytest.raises(ValueError, match="unknown clock 'clock_9'"):
         a.add_crossing("clock_9", 1.0)
@@ -300,10 +303,12 @@ def test_input_errors():
     assert "\n" not in str(err.value)
 
 
-def test_lenient_where_the_graph_is_untidy():
+def test_lenient_where_the_graph_is_untidy() -> None:
     r = run(1.5e-4, stop2=6000)
     ev = events(r, stop=False)
-    a = Analyzer(NAMES, predictions={"locked_delay_paper": None, "alpha_min": 6e-4})
+    # A prediction may be None (no theory value); analysis.py's annotation says float only.
+    preds_in = {"locked_delay_paper": None, "alpha_min": 6e-4}
+    a = Analyzer(NAMES, predictions=preds_in)  # type: ignore[arg-type]
     assert a.last_delay is None
     feed(a, ev[:4000])
     assert a.last_delay == pytest.approx(-0.48, abs=0.02)
@@ -319,14 +324,14 @@ def test_lenient_where_the_graph_is_untidy():
     assert preds["alpha_min"]["predicted"] == 6e-4 and preds["alpha_min"]["measured"] is None
 
 
-def test_output_is_a_small_frozen_dataclass():
+def test_output_is_a_small_frozen_dataclass() -> None:
     o = Output("delay", "clock_2", 1.0, -0.4)
     assert dataclasses.is_dataclass(o)
     with pytest.raises(dataclasses.FrozenInstanceError):
         o.value = 0.0  # type: ignore[misc]
 
 
-def test_summary_is_deterministic_and_json():
+def test_summary_is_deterministic_and_json() -> None:
     ev = events(run(1.5e-4, stop2=6000), jitter=1e-3, impacts=True)
     a, b = Analyzer(NAMES), Analyzer(NAMES)
     feed(a, ev)
@@ -338,7 +343,7 @@ def test_summary_is_deterministic_and_json():
     assert list(s) == ["settings", "clocks", "pairs", "stops"]
 
 
-def test_three_clocks_pair_with_clock_1():
+def test_three_clocks_pair_with_clock_1() -> None:
     clocks = [ClockParams(omega=OMEGA + e, mu=MU, h=H) for e in (1.5e-4, 0.0, -3e-3)]
     r = wall.simulate(clocks, WallParams.uniform(3, 0.0), periods=3000)
     names = ["a", "b", "c"]
@@ -353,7 +358,7 @@ def test_three_clocks_pair_with_clock_1():
     assert s["pairs"]["c"]["drift_rate"] == pytest.approx(3.15e-3 / OMEGA, rel=1e-2)
 
 
-def test_benchmark_add_crossing(capsys):
+def test_benchmark_add_crossing(capsys: pytest.CaptureFixture[str]) -> None:
     ev = [(t, c) for t, k, c in events(run(1.5e-4), jitter=1e-3) if k == "crossing"]
     a = Analyzer(NAMES)
     add = a.add_crossing

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
@@ -14,6 +16,7 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray, Header, Int64, Int64M
 from huygens_ros import convert
 from huygens_ros.convert import NS
 from huygens_ros.lockstep import NEVER, NO_END, STATUS_HEAD, Status, float_bits
+from huygens_ros.motion import unflatten
 
 STAMPS = [0, 1, NS - 1, NS, NS + 1, 2 * NS - 1, 123_456_789_012, 10**6 * NS - 1, 10**6 * NS,
           10**6 * NS + 999_999_999, (2**31 - 1) * NS + NS - 1]
@@ -21,7 +24,7 @@ NAMES = ["", "c", "cl", "clo", "cloc", "clock", "clock_", "clock_1", "clock_12",
          "a_much_longer_node_name", "hé"]
 
 
-def through_rclpy(msg, cls):  # noqa: ANN001, ANN201
+def through_rclpy(msg: Any, cls: type[Any]) -> tuple[Any, bytes]:
     raw = serialize_message(msg)
     assert isinstance(raw, bytes)
     return deserialize_message(raw, cls), raw
@@ -42,7 +45,8 @@ def test_ns_ceil_is_never_earlier_than_the_time() -> None:
     times = [*rng.uniform(0.0, 1e6, 40_000), *rng.uniform(0.0, 10.0, 40_000),
              *(k * 2 * math.pi / 4.48799 for k in range(1, 20_001)), 0.0, 1.0, 1e-9, 0.1]
     for t in times:
-        ns = convert.ns_ceil(t)
+        # convert re-exports wall.stamp_ns under this name but not explicitly (no __all__).
+        ns = convert.ns_ceil(t)  # type: ignore[attr-defined]
         assert ns / 1e9 >= t, t  # an impact never reaches anyone before it happened
         assert abs(ns - t * 1e9) <= 1.0, t  # and is late by at most a nanosecond
         assert convert.ns_of(convert.time_msg(ns)) == ns
@@ -56,7 +60,7 @@ def test_ns_round_is_the_nearest_nanosecond() -> None:
 
 # -- builders round trip through rclpy --------------------------------------------------------
 @pytest.mark.parametrize("build", [convert.impact_msg, convert.crossing_msg])
-def test_header_builders_round_trip(build) -> None:  # noqa: ANN001
+def test_header_builders_round_trip(build: Callable[[int, str], Header]) -> None:
     for ns, name in zip(STAMPS, NAMES, strict=False):
         msg, _ = through_rclpy(build(ns, name), Header)
         assert convert.header_from(msg) == (name, ns)
@@ -91,7 +95,9 @@ def test_clock_builder_round_trips() -> None:
      (convert.int_msg, Int64, -(2**63)), (convert.int_msg, Int64, 2**63 - 1),
      (convert.string_msg, String, "run_down"), (convert.string_msg, String, "")],
 )
-def test_scalar_builders_round_trip(build, cls, value) -> None:  # noqa: ANN001
+def test_scalar_builders_round_trip(
+    build: Callable[[Any], Any], cls: type[Any], value: object
+) -> None:
     msg, _ = through_rclpy(build(value), cls)
     assert msg.data == value and type(msg.data) is type(value)
 
@@ -146,7 +152,7 @@ def test_parse_status_cdr_refuses_a_status_of_another_size() -> None:
 def test_parse_motion_end_cdr_equals_rclpy(count: int) -> None:
     rng = np.random.default_rng(count)
     for _ in range(10):
-        arcs = [tuple(float(x) for x in rng.normal(size=6)) for _ in range(count)]
+        arcs = unflatten(rng.normal(size=6 * count).tolist())
         raw = serialize_message(convert.motion_msg(arcs))
         msg = deserialize_message(raw, Float64MultiArray)
         assert convert.parse_motion_end_cdr(raw) == convert.motion_from(msg)[-1][1]

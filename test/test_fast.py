@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import ctypes
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -29,10 +31,10 @@ def _kernel_built() -> None:
     assert fast.KERNEL_AVAILABLE, "build it: python setup.py build_ext --inplace"
 
 
-def paper_pair(eps: float, rho: float = 0.0, **second: object) -> list[ClockParams]:
+def paper_pair(eps: float, rho: float = 0.0, **second: Any) -> list[ClockParams]:
     one, two = detuned_pair(PAPER_OMEGA, eps, mu=PAPER_MU, h=PAPER_H, noise=rho)
-    kw = {"omega": two.omega, "mu": PAPER_MU, "h": PAPER_H, "noise": rho}
-    return [one, ClockParams(initial_phase=PAPER_T0, **{**kw, **second})]  # type: ignore[arg-type]
+    kw: dict[str, Any] = {"omega": two.omega, "mu": PAPER_MU, "h": PAPER_H, "noise": rho}
+    return [one, ClockParams(initial_phase=PAPER_T0, **{**kw, **second})]
 
 
 def bits(a: np.ndarray) -> np.ndarray:
@@ -101,7 +103,10 @@ def test_propagation_delay(delay: float) -> None:
 
 
 def test_asymmetric_delays_and_negative_alpha() -> None:
-    wp = WallParams(alpha=[[0.0, -PAPER_ALPHA], [-2e-3, 0.0]], delay=[[0.0, 0.3], [0.01, 0.0]])
+    wp = WallParams(
+        alpha=np.array([[0.0, -PAPER_ALPHA], [-2e-3, 0.0]]),
+        delay=np.array([[0.0, 0.3], [0.01, 0.0]]),
+    )
     same(paper_pair(3e-3), wp, periods=2000)
 
 
@@ -131,7 +136,7 @@ def test_run_down_coasting() -> None:
     # Clock 0 is not knocked, so after its escapement stops nothing advances it.
     clocks = paper_pair(1.5e-4)
     clocks[0] = ClockParams(omega=clocks[0].omega, stop_at_period=200, stop_mode="run_down")
-    wp = WallParams(alpha=[[0.0, 0.0], [PAPER_ALPHA, 0.0]])
+    wp = WallParams(alpha=np.array([[0.0, 0.0], [PAPER_ALPHA, 0.0]]))
     run = same(clocks, wp, periods=1000)
     assert len(run.kicks[0]) == 200
 
@@ -139,7 +144,7 @@ def test_run_down_coasting() -> None:
 def test_run_down_unknocked_second_clock() -> None:
     # phase_at samples clock 1 far past its last event (Wall.run never advances it).
     clocks = paper_pair(1.5e-4, stop_at_period=100, stop_mode="run_down")
-    run = same(clocks, WallParams(alpha=[[0.0, PAPER_ALPHA], [0.0, 0.0]]), periods=400)
+    run = same(clocks, WallParams(alpha=np.array([[0.0, PAPER_ALPHA], [0.0, 0.0]])), periods=400)
     assert len(run.kicks[1]) == 100 and run.stopped[1] == run.kicks[1][-1]
 
 
@@ -154,7 +159,7 @@ def test_simultaneous_events() -> None:
     # Clocks 0 and 1 are twins that only knock clock 2: every kick of theirs is a tie
     # (taken by clock index) and every pair of knocks too (taken by sender, unequal dv).
     clocks = [ClockParams(initial_phase=1.0)] * 2 + [ClockParams(initial_phase=3.0)]
-    alpha = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [7e-4, 1.3e-3, 0.0]]
+    alpha = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [7e-4, 1.3e-3, 0.0]])
     run = same(clocks, WallParams(alpha=alpha), periods=1000)
     assert_array_equal(run.kicks[0], run.kicks[1])
 
@@ -191,7 +196,7 @@ def test_kernel_failure_hands_over_to_python(monkeypatch: pytest.MonkeyPatch) ->
 @pytest.mark.parametrize(
     "run", [{"until": 500.0}, {"until": 500}, {"periods": 1000, "until": 700.0}, {"periods": 1}]
 )
-def test_end_rules(run: dict[str, float]) -> None:
+def test_end_rules(run: dict[str, Any]) -> None:
     same(paper_pair(3e-3, PAPER_RHO), UNIFORM, seed=1, **run)
 
 
@@ -205,15 +210,16 @@ def test_short_buffers_are_retried(monkeypatch: pytest.MonkeyPatch) -> None:
     calls: list[int] = []
 
     class Counting:
-        def __init__(self, lib: object) -> None:
+        def __init__(self, lib: ctypes.CDLL) -> None:
             self._lib = lib
 
         def hk_run(self, *args: object) -> int:
-            calls.append(self._lib.hk_run(*args))  # type: ignore[attr-defined]
+            calls.append(self._lib.hk_run(*args))
             return calls[-1]
 
     # Estimates far too small: impacts, phase rows and noise all run out at least once.
     monkeypatch.setattr(fast, "_SLACK", 0.05)
+    assert fast._LIB is not None
     monkeypatch.setattr(fast, "_LIB", Counting(fast._LIB))
     same(paper_pair(1.5e-4, PAPER_RHO), UNIFORM, periods=3000, seed=3)
     assert {fast._FULL_IMPACTS, fast._FULL_PHASE, fast._NOISE} <= set(calls)
@@ -223,7 +229,7 @@ def test_short_buffers_are_retried(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_kernel_gives_up_on_a_run_that_never_ends() -> None:
     # Clock 0 rests by friction and nobody knocks it: Wall.run(periods=...) would loop forever.
     clocks = [ClockParams(amplitude=0.002), ClockParams(initial_phase=PAPER_T0)]
-    w = wall.Wall(clocks, WallParams(alpha=[[0.0, 0.0], [PAPER_ALPHA, 0.0]]))
+    w = wall.Wall(clocks, WallParams(alpha=np.array([[0.0, 0.0], [PAPER_ALPHA, 0.0]])))
     rc, run = fast._kernel_run(w, 0, 10, None)
     assert rc == fast._FULL_IMPACTS and run is None
 
@@ -239,11 +245,11 @@ def test_kernel_gives_up_on_a_run_that_never_ends() -> None:
         {"periods": 10, "seed": -1},
     ],
 )
-def test_parameter_errors_match(bad: dict[str, float]) -> None:
+def test_parameter_errors_match(bad: dict[str, Any]) -> None:
     with pytest.raises(ParameterError) as ref:
-        wall.simulate(paper_pair(1.5e-4), UNIFORM, **bad)  # type: ignore[arg-type]
+        wall.simulate(paper_pair(1.5e-4), UNIFORM, **bad)
     with pytest.raises(ParameterError) as got:
-        fast.simulate(paper_pair(1.5e-4), UNIFORM, **bad)  # type: ignore[arg-type]
+        fast.simulate(paper_pair(1.5e-4), UNIFORM, **bad)
     assert str(got.value) == str(ref.value)
 
 
@@ -268,6 +274,7 @@ def test_without_kernel_falls_back(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def test_constants_match() -> None:
     out = np.empty(5)
+    assert fast._LIB is not None
     fast._LIB.hk_constants(out.ctypes.data)
     want = [
         pendulum.PI,
@@ -291,6 +298,7 @@ def test_math_is_pythons() -> None:
     t = g.integers(1, 2**47, n // 2) / 1e9
     a[n // 2 :] = np.nextafter(t, t + g.choice([-1.0, 0.0, 1.0], n // 2))
     hyp, at2, stamp = np.empty(n), np.empty(n), np.empty(n, dtype=np.int64)
+    assert fast._LIB is not None
     fast._LIB.hk_math(
         n, a.ctypes.data, b.ctypes.data, hyp.ctypes.data, at2.ctypes.data, stamp.ctypes.data
     )

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from huygens_ros.lockstep import ClockProcess
-from huygens_ros.motion import ARC_FIELDS, flatten, rising_crossings, state_on, unflatten
+from huygens_ros.motion import ARC_FIELDS, Arc, flatten, rising_crossings, state_on, unflatten
 from huygens_ros.params import PAPER_ALPHA, PAPER_OMEGA, PAPER_RHO, ClockParams, WallParams
 from huygens_ros.pendulum import Pendulum, clock_rng
 from huygens_ros.wall import arrival_time
 
 
-def lone_run(params: ClockParams, kicks: int, seed: int = 0):
+def lone_run(params: ClockParams, kicks: int, seed: int = 0) -> tuple[list[Arc], list[float]]:
     """Arcs of one free clock over `kicks` periods, and its kick times."""
     p = Pendulum(params, rng=clock_rng(seed, 0))
     arcs, times = [], []
@@ -26,7 +26,9 @@ def lone_run(params: ClockParams, kicks: int, seed: int = 0):
     return arcs, times
 
 
-def pair_run(periods: int, *, noise: float = 0.0, seed: int = 0):
+def pair_run(
+    periods: int, *, noise: float = 0.0, seed: int = 0
+) -> tuple[list[ClockParams], list[list[Arc]], list[list[float]], list[list[float]]]:
     """Arcs, kick times and knock arrival times of each clock of a coupled pair."""
     clocks = [ClockParams(omega=PAPER_OMEGA + 1.5e-4, noise=noise),
               ClockParams(omega=PAPER_OMEGA - 1.5e-4, initial_phase=2.5, noise=noise)]
@@ -37,7 +39,7 @@ def pair_run(periods: int, *, noise: float = 0.0, seed: int = 0):
     for p in procs:
         for q in procs:
             q.on_status(p.make_status())
-    arcs: list[list] = [[], []]
+    arcs: list[list[Arc]] = [[], []]
     kicks: list[list[float]] = [[], []]
     knocks: list[list[float]] = [[], []]
     while not all(p.done for p in procs):

@@ -8,14 +8,10 @@ import numpy as np
 import pytest
 
 from huygens_ros import theory
+from huygens_ros.fast import simulate
 from huygens_ros.params import ClockParams, WallParams
 from huygens_ros.pendulum import Pendulum
 from huygens_ros.wall import Wall
-
-try:
-    from huygens_ros.fast import simulate
-except ImportError:
-    from huygens_ros.wall import simulate
 
 
 def test_single_clock_follows_the_poincare_recursion_to_round_off() -> None:
@@ -101,6 +97,7 @@ def test_undriven_swing_comes_to_rest_by_dry_friction_and_stays() -> None:
     p, c = w.pendulums[1], clocks[1]
     p.start_trace()
     w.run(periods=300)
+    assert p.trace is not None
     assert w.kick_count[1] == stop
     t_stop = w.stopped[1]
     t_rest = next(t for t, _, r, _ in p.trace if r == 0.0)

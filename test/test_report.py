@@ -127,7 +127,7 @@ def test_report_prints_summary_and_draws_figures(
         assert str(out / name) in stdout
 
 
-def test_default_output_is_next_to_the_bag(bag: Path, capsys: pytest.CaptureFixture) -> None:
+def test_default_output_is_next_to_the_bag(bag: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert default_out(bag) == bag.with_name("run_report")
     assert default_out(bag / "run_0.mcap") == bag / "run_0_report"
     assert main([str(bag / "run_0.mcap"), "--cycles", "2"]) == 0
@@ -158,7 +158,7 @@ def test_arcs_are_evaluated_exactly() -> None:
     assert q == pytest.approx(np.sin(OMEGA * t))
 
 
-def test_a_bag_without_analyzer_topics(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+def test_a_bag_without_analyzer_topics(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     with BagWriter(tmp_path / "bare", metadata={}) as w:
         w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
     assert main([str(tmp_path / "bare")]) == 0

@@ -5,27 +5,24 @@ from __future__ import annotations
 import csv
 import math
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from huygens_ros import lockmap, noise_demo, theory
+from huygens_ros.fast import simulate
 from huygens_ros.params import PAPER_H, PAPER_MU, PAPER_OMEGA, PAPER_T0, ClockParams, WallParams
 from huygens_ros.pendulum import Pendulum
 from huygens_ros.wall import Wall
 
-try:
-    from huygens_ros.fast import simulate
-except ImportError:
-    from huygens_ros.wall import simulate
-
 TWO_PI = 2.0 * math.pi
 
 
-def pair_clocks(eps: float, *, phi0: float = PAPER_T0, **clock2: float) -> list[ClockParams]:
+def pair_clocks(eps: float, *, phi0: float = PAPER_T0) -> list[ClockParams]:
     return [
         ClockParams(omega=PAPER_OMEGA + eps),
-        ClockParams(omega=PAPER_OMEGA - eps, initial_phase=phi0, **clock2),
+        ClockParams(omega=PAPER_OMEGA - eps, initial_phase=phi0),
     ]
 
 
@@ -110,6 +107,7 @@ def test_gamma_is_the_arc_radius_on_the_limit_cycle() -> None:
 def test_xi_has_the_papers_fixed_point_to_first_order() -> None:
     eps, alpha = 1.5e-4, 7e-4
     phi_s, phi_u = theory.fixed_points(eps, alpha)
+    assert phi_s is not None and phi_u is not None
     assert phi_s == pytest.approx(math.pi - math.asin(0.06785), abs=1e-4)
     # The closed form drops eps against omega in 4pi*eps/(omega+eps): an eps^2 residue.
     assert theory.xi(phi_s, eps, alpha) - phi_s == pytest.approx(0.0, abs=5.0 * eps**2)
@@ -129,13 +127,18 @@ def test_xi_has_the_papers_fixed_point_to_first_order() -> None:
         (-1.5e-4, -7e-4, 0.0, 0.5 * math.pi),
     ],
 )
-def test_theory_sides_of_the_stable_point(eps, alpha, lo, hi) -> None:
+def test_theory_sides_of_the_stable_point(
+    eps: float, alpha: float, lo: float, hi: float
+) -> None:
     phi_s, _ = theory.fixed_points(eps, alpha)
+    assert phi_s is not None
     assert lo < phi_s < hi
     # Stable in Xi: the derivative 1 + 2alpha*cos(phi)/gamma is inside (-1, 1).
     slope = 1.0 + 2.0 * alpha * math.cos(phi_s) / theory.gamma(phi_s, PAPER_OMEGA)
     assert abs(slope) < 1.0
-    assert lo < theory.locked_phase_selfconsistent(eps, alpha) < hi
+    phi_sc = theory.locked_phase_selfconsistent(eps, alpha)
+    assert phi_sc is not None
+    assert lo < phi_sc < hi
 
 
 # -- the exact model: the knocks pump the swing -----------------------------------------------
@@ -151,9 +154,11 @@ def test_knocks_near_opposition_pump_the_amplitude() -> None:
     assert theory.pumped_amplitude(phi, 7e-4, PAPER_OMEGA + 1.5e-4) == pytest.approx(v1, rel=3e-3)
     # Phase and amplitude balance solved together: within 0.3 % of the measured lag.
     sc = theory.locked_phase_selfconsistent(1.5e-4, 7e-4)
+    assert sc is not None
     assert math.pi - sc == pytest.approx(math.pi - phi, rel=3e-3)
     # The exact return map: the same fixed point to round-off.
     exact = theory.locked_state_exact(theory.Pair(1.5e-4, 7e-4))
+    assert exact is not None
     assert exact.phi == pytest.approx(phi, abs=1e-8)
     assert exact.v1 == pytest.approx(v1, rel=1e-9)
     assert exact.v2 == pytest.approx(v2, rel=1e-9)
@@ -162,6 +167,7 @@ def test_knocks_near_opposition_pump_the_amplitude() -> None:
 def test_convergence_rate_is_the_exact_maps_multiplier() -> None:
     eps, alpha = 1.5e-4, 7e-4
     state = theory.locked_state_exact(theory.Pair(eps, alpha))
+    assert state is not None
     run = simulate(pair_clocks(eps), WallParams.uniform(2, alpha), periods=8000)
     dev = np.abs(run.phase_difference % TWO_PI - state.phi)
     n = np.arange(len(dev))
@@ -190,7 +196,7 @@ def test_locking_range_in_eps_exceeds_the_first_order_bound() -> None:
 
 
 @pytest.mark.parametrize("alpha", [1e-4, 7e-4, 1.5e-3, 3e-3])
-def test_closed_form_locking_range_matches_the_exact_map(alpha) -> None:
+def test_closed_form_locking_range_matches_the_exact_map(alpha: float) -> None:
     exact = theory.eps_max_exact(alpha)
     assert theory.eps_max_selfconsistent(alpha) == pytest.approx(exact, rel=2e-4)
     assert theory.boundary_phase_selfconsistent(alpha) < 0.5 * math.pi
@@ -228,6 +234,7 @@ def test_detuned_clocks_still_lock_above_4mu_over_omega() -> None:
     # The lock moves towards pi/2 so that alpha*|cos(phi)| stays below 4mu/omega.
     pair = theory.Pair(1.5e-4, 3e-3)
     state = theory.locked_state_exact(pair)
+    assert state is not None
     assert state.stable and 0.5 * math.pi < state.phi < math.pi
     assert pair.alpha * abs(math.cos(state.phi)) < theory.runaway_alpha()
     # Start the core on the exact map's fixed point, just after clock 1's knock on clock 2.
@@ -254,6 +261,7 @@ def test_the_papers_two_cases_without_noise() -> None:
 def test_exact_map_agrees_with_the_mirror_pair() -> None:
     a = theory.locked_state_exact(theory.Pair(1.5e-4, 7e-4))
     b = theory.locked_state_exact(theory.Pair(-1.5e-4, 7e-4))
+    assert a is not None and b is not None
     assert b.phi == pytest.approx(TWO_PI - a.phi, abs=1e-4)
     assert (b.v1, b.v2) == pytest.approx((a.v2, a.v1), rel=1e-9)
 
@@ -261,7 +269,9 @@ def test_exact_map_agrees_with_the_mirror_pair() -> None:
 # -- the lock map and the noise demo ---------------------------------------------------------
 
 
-def test_lockmap_bad_arguments_exit_2_with_one_line(capsys) -> None:
+def test_lockmap_bad_arguments_exit_2_with_one_line(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
     for argv in (["--alpha", "1e-3", "1e-4", "3"], ["--eps", "0", "x", "3"],
                  ["--periods", "0"], ["--noise", "-1"], ["--workers", "0"], ["--bogus"]):
         with pytest.raises(SystemExit) as stop:
@@ -271,7 +281,7 @@ def test_lockmap_bad_arguments_exit_2_with_one_line(capsys) -> None:
         assert len(err) == 1 and "error" in err[0]
 
 
-def test_lockmap_small_grid(tmp_path) -> None:
+def test_lockmap_small_grid(tmp_path: Path) -> None:
     code = lockmap.main(["--alpha", "7e-4", "7e-4", "1", "--eps", "1.5e-4", "3e-3", "2",
                          "--periods", "3000", "--workers", "1", "--out", str(tmp_path)])
     assert code == 0

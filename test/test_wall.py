@@ -8,18 +8,15 @@ import numpy as np
 import pytest
 
 from huygens_ros import theory
+from huygens_ros.fast import simulate
 from huygens_ros.params import PAPER_OMEGA, PAPER_T0, ClockParams, WallParams
-
-try:
-    from huygens_ros.fast import simulate
-except ImportError:
-    from huygens_ros.wall import simulate
+from huygens_ros.wall import Run
 
 TWO_PI = 2.0 * math.pi
 
 
 def pair(eps: float, alpha: float, periods: int, *, phi0: float = PAPER_T0, noise: float = 0.0,
-         seed: int = 0):
+         seed: int = 0) -> Run:
     clocks = [
         ClockParams(omega=PAPER_OMEGA + eps, noise=noise),
         ClockParams(omega=PAPER_OMEGA - eps, initial_phase=phi0, noise=noise),
@@ -27,7 +24,7 @@ def pair(eps: float, alpha: float, periods: int, *, phi0: float = PAPER_T0, nois
     return simulate(clocks, WallParams.uniform(2, alpha), periods=periods, seed=seed)
 
 
-def drift(run, tail: float = 0.25) -> float:
+def drift(run: Run, tail: float = 0.25) -> float:
     d = run.delay_periods
     return float(d[-1] - d[int((1.0 - tail) * len(d))])
 
@@ -55,7 +52,9 @@ def test_slips_outside_the_locking_range() -> None:
         (-1.5e-4, -7e-4, 0.0, 0.5 * math.pi),
     ],
 )
-def test_the_locked_phase_is_on_the_side_theory_says(eps, alpha, lo, hi) -> None:
+def test_the_locked_phase_is_on_the_side_theory_says(
+    eps: float, alpha: float, lo: float, hi: float
+) -> None:
     run = pair(eps, alpha, 15000, phi0=0.5 if alpha < 0 else PAPER_T0)
     phi = run.phase_difference[-1] % TWO_PI
     assert abs(drift(run)) < 1e-6
