@@ -93,6 +93,12 @@ class ClockParams:
             raise ParameterError("stop_at_period", self.stop_at_period, "an integer >= 0")
         if self.stop_mode not in STOP_MODES:
             raise ParameterError("stop_mode", self.stop_mode, f"one of {', '.join(STOP_MODES)}")
+        if self.amplitude is None and not 0.0 < self.mu < self.h * self.omega / 4.0:
+            # v_f is the kick map's fixed point only while the swing it starts reaches the
+            # next kick: v_f - 4*mu/omega > 0, i.e. 0 < mu < h*omega/4 (mu = 0: no limit).
+            raise ParameterError("mu", self.mu, f"> 0 and < h*omega/4 = "
+                                 f"{self.h * self.omega / 4.0:.6g} for the limit cycle v_f "
+                                 "(amplitude unset)")
 
     @property
     def period(self) -> float:

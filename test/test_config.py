@@ -100,7 +100,8 @@ def test_the_node_section_wins_over_the_wildcard(tmp_path: Path) -> None:
 
 
 def test_a_node_without_a_section_gets_the_wildcard(tmp_path: Path) -> None:
-    cfg = config.load(write(tmp_path, GOOD), 3)
+    # Without clock_2's two positions, which a run of three clocks refuses.
+    cfg = config.load(write(tmp_path, GOOD.replace("    positions: [0.0, 0.5]\n", "")), 3)
     assert config.node_params(cfg, "clock_3") == {
         "mu": 0.00254, "alpha": 0.0007, "noise": 0.093, "seed": 1}
 
