@@ -296,6 +296,14 @@ def parse(data: bytes, source: str) -> list[Section]:
         raise ConfigError(f"config file {source}: top level must map node names to sections")
     out: list[Section] = []
     _nodes(root, None, source, out)
+    first: dict[str, int] = {}
+    for s in out:
+        full = s.name if s.name.startswith("/") else "/" + s.name
+        if full in first:
+            # rcl keeps both and applies them in turn: almost surely a slip, so refused.
+            raise _error(source, s.line, f"section '{s.name}' names the same node as the "
+                         f"section at line {first[full]}")
+        first[full] = s.line
     return out
 
 
@@ -510,12 +518,16 @@ def _quote(text: str, where: str) -> str:
             out.append("\\" + ch)
         elif 0xD800 <= code <= 0xDFFF:
             raise ConfigError(f"parameter '{where}' holds a lone surrogate: not UTF-8")
-        elif _printable(code):
+        elif _printable(code) and code not in _BREAKS:
             out.append(ch)
         else:
             out.append(f"\\u{code:04x}")
     out.append('"')
     return "".join(out)
+
+
+# Line breaks to YAML (folded to a space inside quotes) and the BOM: escaped.
+_BREAKS = {0x85, 0x2028, 0x2029, 0xFEFF}
 
 
 def _printable(code: int) -> bool:
