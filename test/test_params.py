@@ -113,3 +113,12 @@ def test_v_f_and_period_of_the_paper_clock() -> None:
     c = ClockParams()
     assert c.period == pytest.approx(1.4, abs=1e-6)
     assert c.v_f == pytest.approx(0.22730, abs=1e-5)
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.032 * PAPER_OMEGA / 4.0, 1e10])
+def test_a_clock_without_a_limit_cycle_is_refused(mu: float) -> None:
+    """v_f needs 0 < mu < h*omega/4 (mu = 0 divided by zero; above, no swing reaches a kick)."""
+    with pytest.raises(ParameterError) as err:
+        _ = ClockParams(mu=mu).v_f
+    assert err.value.name == "mu" and "h*omega/4" in err.value.valid
+    assert ClockParams(mu=mu, amplitude=0.3).mu == mu  # a given start needs no limit cycle

@@ -276,3 +276,16 @@ def test_the_rig_gives_each_node_what_rcl_would(tmp_path: Path, nodes: dict,
         got = {k: v for k, v in node_view(nodes[name][fqn], mine).items() if k in declared}
         assert got == mine, fqn
     assert math.isfinite(config.check_run(cfg, 2)["clock_2"].period)
+
+
+def test_a_run_takes_exponents_and_wildcard_lists(rigs, tmp_path: Path) -> None:
+    """The hostile tester's file: refused by the launcher (7e-4 'must be a float'), and with
+    that fixed, its shared list written as an alias that every node refused."""
+    path = tmp_path / "c.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    alpha: 7e-4\n    mu: 2.54E-3\n"
+                    "    positions: [0.0, 0.5]\n    sound_speed: 6.42e3\n")
+    rig = rigs("run", "--config", str(path), "--periods", "30",
+               "--summary", str(tmp_path / "s.json"))
+    assert rig.wait(120) == 0, rig.text[-2000:]
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["pairs"]["clock_2"]
