@@ -96,6 +96,11 @@ def _key(name: str, targets: list[str]) -> str:
     return targets[0] if len(targets) == 1 and full == "/" + targets[0] else full
 
 
+def declared(node: str) -> dict[str, type] | None:
+    """The parameters a rig node declares, with their types (None: not checked here)."""
+    return _known(node)
+
+
 def _known(node: str) -> dict[str, type] | None:
     if node == WILDCARD:
         return {**ANALYZER_PARAMS, **PHOTOGATE_PARAMS, **CLOCK_PARAMS}

@@ -145,7 +145,7 @@ def _hex_equals(body: str, value: float) -> bool:
 
 
 # -- events to a tree ------------------------------------------------------------------------
-@dataclass
+@dataclass(slots=True)
 class Scalar:
     value: str
     quoted: bool
@@ -153,13 +153,13 @@ class Scalar:
     line: int
 
 
-@dataclass
+@dataclass(slots=True)
 class Seq:
     line: int
     items: list[Node] = field(default_factory=list)
 
 
-@dataclass
+@dataclass(slots=True)
 class Map:
     line: int
     items: list[tuple[Scalar, Node]] = field(default_factory=list)
@@ -230,16 +230,9 @@ class _Builder:
 
     def take(self, event: yaml.Event) -> None:
         line = event.start_mark.line + 1
-        if isinstance(event, yaml.DocumentStartEvent):
-            self.documents += 1
-            if self.documents > 1:
-                raise _error(self.source, line, "holds more than one YAML document")
-        elif isinstance(event, yaml.AliasEvent):
-            raise _error(self.source, line, f"YAML alias '*{event.anchor}' (ROS 2 nodes "
-                         "refuse aliases: write the value out)")
-        elif isinstance(event, yaml.ScalarEvent):
+        if isinstance(event, yaml.ScalarEvent):  # the common case first
             node = Scalar(event.value, event.style in ('"', "'"), event.tag, line)
-            if self.stack and isinstance(self.stack[-1], Map) and self.key[-1] is None:
+            if self.stack and self.key[-1] is None and isinstance(self.stack[-1], Map):
                 self._key(node)
             else:
                 self._add(node)
@@ -256,6 +249,13 @@ class _Builder:
             self.stack.pop()
             self.seen.pop()
             self.key.pop()
+        elif isinstance(event, yaml.AliasEvent):
+            raise _error(self.source, line, f"YAML alias '*{event.anchor}' (ROS 2 nodes "
+                         "refuse aliases: write the value out)")
+        elif isinstance(event, yaml.DocumentStartEvent):
+            self.documents += 1
+            if self.documents > 1:
+                raise _error(self.source, line, "holds more than one YAML document")
 
     def _add(self, node: Node) -> None:
         if not self.stack:

@@ -272,7 +272,7 @@ def test_the_rig_gives_each_node_what_rcl_would(tmp_path: Path, nodes: dict,
     for fqn in RIG_NODES:
         mine = {k: typed(v) for k, v in config.node_params(cfg, fqn[1:]).items()}
         # A node sees only what it declares; these readers declare every override.
-        declared = config._known(fqn[1:]) or {}
+        declared = config.declared(fqn[1:]) or {}
         got = {k: v for k, v in node_view(nodes[name][fqn], mine).items() if k in declared}
         assert got == mine, fqn
     assert math.isfinite(config.check_run(cfg, 2)["clock_2"].period)
