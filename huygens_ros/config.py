@@ -133,7 +133,7 @@ def _typed(where: str, value: object, want: type | None) -> object:
     ok = {int: "integer", bool: "bool", str: "string"}.get(want) == got
     if not ok:
         name = "list of numbers" if want is list else want.__name__
-        what = f"must be a {name} ({want.__name__}); ROS 2 reads {value!r} as a {got}"
+        what = f"must be a {name}; ROS 2 reads it as a {got}"
         raise ConfigError(f"{where} = {value!r} {what}")
     return value
 

@@ -277,7 +277,7 @@ class _Builder:
             raise _error(self.source, key.line, "empty key")
         if key.value in seen:
             raise _error(self.source, key.line, f"duplicate key '{key.value}' (first at line "
-                         f"{seen[key.value]}; ROS 2 would merge them silently)")
+                         f"{seen[key.value]}): ROS 2 would silently combine the two")
         seen[key.value] = key.line
         self.key[-1] = key
 

@@ -63,7 +63,7 @@ def test_bad_parameter_in_config_names_it(tmp_path: Path) -> None:
                        capture_output=True, text=True, env=env(), timeout=60)
     assert r.returncode != 0
     lines = [ln for ln in r.stderr.splitlines() if "error" in ln]
-    assert len(lines) == 1 and "'mu'" in lines[0] and ">= 0" in lines[0], r.stderr
+    assert len(lines) == 1 and "'clock_1.mu'" in lines[0] and ">= 0" in lines[0], r.stderr
     assert "Traceback" not in r.stderr
     assert time.monotonic() - t0 < 20
 
