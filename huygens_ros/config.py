@@ -65,19 +65,13 @@ def load(path: Path | None, clocks: int) -> Config:
     source = str(path)
     out = Config(source)
     names = [f"clock_{k + 1}" for k in range(clocks)] + list(NODES)
-    first: dict[str, int] = {}
     for s in param_file.read(path):
         targets = [n for n in names if param_file.applies(s.name, "/" + n)]
         if not targets:
             raise ConfigError(
                 f"config file {path} line {s.line}: unknown section '{s.name}' (expected "
                 f"clock_1..clock_{clocks}, photogate, analyzer or /**, in namespace /)")
-        key = _key(s.name, targets)
-        if key in first:
-            raise ConfigError(
-                f"config file {path} line {s.line}: section '{s.name}' names the same "
-                f"node(s) as the section at line {first[key]}")
-        first[key] = s.line
+        key = _key(s.name, targets)  # unique: param_file refuses a node named twice
         known = _known_for(targets)
         values: dict[str, object] = {}
         for name, value in s.params.items():

@@ -58,7 +58,8 @@ class ClockParams:
     """One pendulum clock.
 
     omega: natural angular frequency (rad/s), > 0.
-    mu: dry friction coefficient (normalised acceleration), >= 0.
+    mu: dry friction coefficient (normalised acceleration), >= 0; with amplitude unset,
+        0 < mu < h*omega/4, where the limit cycle v_f exists.
     h: escapement kick; each kick adds h^2/2 of normalised kinetic energy, > 0.
     initial_phase: the paper's phase at t = 0 (rad), 0 is just after a kick.
     amplitude: velocity just after the kick at t = 0; None means the limit cycle v_f.
