@@ -15,7 +15,8 @@ sections apply in file order, the later winning.  rcl refuses aliases.
 PyYAML's own typing (YAML 1.1) disagrees with all of this (7e-4 is a string to it), so
 only its event parser (libyaml's when present, as rcl uses) is used here.  What rcl
 accepts but is almost surely a mistake is refused, each with a one-line error: duplicate
-keys (rcl merges them), keys next to ros__parameters, several documents, lists of lists.
+keys and a node named twice (rcl merges them), keys next to ros__parameters, keys that
+only begin with ros__parameters, several documents, lists of lists, empty lists.
 The file is bounded before it is parsed: a regular file of at most MAX_BYTES, at most
 MAX_DEPTH levels of nesting.
 """
@@ -36,8 +37,9 @@ import yaml
 from huygens_ros.errors import ConfigError
 
 PARAMS_KEY = "ros__parameters"
-# The biggest sensible file, a full coupling matrix for a few hundred clocks, is well under
-# this; the cap keeps a hostile file's parse within a second and tens of MB.
+# The biggest sensible file, a full coupling matrix for a couple of hundred clocks, is under
+# this; what reading costs grows with the size, so the cap bounds what a hostile file costs
+# (about 40 bytes of memory per byte at worst: a list of a million one-digit items).
 MAX_BYTES = 1 << 20
 # A rig file needs 5 levels (top, node, ros__parameters, a nested name, a list); namespaces
 # add one each.  Deeper is not a parameter file.
