@@ -58,7 +58,8 @@ class ClockParams:
     """One pendulum clock.
 
     omega: natural angular frequency (rad/s), > 0.
-    mu: dry friction coefficient (normalised acceleration), >= 0.
+    mu: dry friction coefficient (normalised acceleration), >= 0; with amplitude unset,
+        0 < mu < h*omega/4, where the limit cycle v_f exists.
     h: escapement kick; each kick adds h^2/2 of normalised kinetic energy, > 0.
     initial_phase: the paper's phase at t = 0 (rad), 0 is just after a kick.
     amplitude: velocity just after the kick at t = 0; None means the limit cycle v_f.
@@ -93,6 +94,12 @@ class ClockParams:
             raise ParameterError("stop_at_period", self.stop_at_period, "an integer >= 0")
         if self.stop_mode not in STOP_MODES:
             raise ParameterError("stop_mode", self.stop_mode, f"one of {', '.join(STOP_MODES)}")
+        if self.amplitude is None and not 0.0 < self.mu < self.h * self.omega / 4.0:
+            # v_f is the kick map's fixed point only while the swing it starts reaches the
+            # next kick: v_f - 4*mu/omega > 0, i.e. 0 < mu < h*omega/4 (mu = 0: no limit).
+            raise ParameterError("mu", self.mu, f"> 0 and < h*omega/4 = "
+                                 f"{self.h * self.omega / 4.0:.6g} for the limit cycle v_f "
+                                 "(amplitude unset)")
 
     @property
     def period(self) -> float:
