@@ -28,7 +28,8 @@ from mcap.reader import SeekingReader
 from mcap.records import Channel, Header, Metadata, MetadataIndex, Schema, Statistics
 
 from huygens_ros.bag import schemas
-from huygens_ros.bag.writer import METADATA_FILE, ROSBAG2_RECORD, RUN_RECORD
+from huygens_ros.bag.files import being_written, locate, open_regular
+from huygens_ros.bag.writer import ROSBAG2_RECORD, RUN_RECORD
 from huygens_ros.errors import BagError
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -66,54 +67,16 @@ def _repair_hint(path: Path) -> str:
     return f"truncated; run `huygens-rig repair {path}`"
 
 
-def _load_metadata_file(directory: Path) -> dict[str, Any]:
-    meta = directory / METADATA_FILE
-    try:
-        doc = schemas.yaml_load(meta.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        msg = f"{meta}: metadata.yaml unreadable: {getattr(exc, 'strerror', None) or exc}"
-        raise BagError(msg) from None
-    except yaml.YAMLError as exc:
-        where = getattr(exc, "problem_mark", None)
-        line = f" (line {where.line + 1})" if where is not None else ""
-        msg = f"{meta}: metadata.yaml unreadable: not valid YAML{line}"
-        raise BagError(msg) from None
-    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
-    if not isinstance(info, dict):
-        msg = f"{meta}: metadata.yaml unreadable: no rosbag2_bagfile_information mapping"
-        raise BagError(msg)
-    return info
+def _unfinished(source: _Source) -> str:
+    """Why a file has no summary: its writer is still at work, or it died."""
+    if being_written(source.mcap):
+        return f"{source.bag}: still being recorded (its writer holds the lock); try again later"
+    return f"{source.bag}: {_repair_hint(source.bag)}"
 
 
 def _locate(path: Path) -> _Source:
-    if not path.exists():
-        msg = f"{path}: no such bag (path does not exist)"
-        raise BagError(msg)
-    if path.is_dir():
-        if not (path / METADATA_FILE).exists():
-            msg = f"{path}: not a rosbag2 directory (no metadata.yaml) nor a .mcap file"
-            raise BagError(msg)
-        info = _load_metadata_file(path)
-        storage = info.get("storage_identifier")
-        if storage != "mcap":
-            msg = f"{path}: storage {storage!r} is not supported; only rosbag2 MCAP bags are"
-            raise BagError(msg)
-        files = info.get("relative_file_paths")
-        if not isinstance(files, list) or len(files) != 1 or not isinstance(files[0], str):
-            msg = (
-                f"{path / METADATA_FILE}: metadata.yaml unreadable: expected one entry in "
-                f"relative_file_paths, found {files!r}"
-            )
-            raise BagError(msg)
-        mcap = path / Path(files[0]).name
-        if not mcap.is_file():
-            msg = f"{path}: MCAP file {mcap.name} named in metadata.yaml is missing"
-            raise BagError(msg)
-        return _Source(path, mcap, info)
-    if path.suffix != ".mcap":
-        msg = f"{path}: not a rosbag2 directory nor a .mcap file"
-        raise BagError(msg)
-    return _Source(path, path, None)
+    found = locate(path)
+    return _Source(found.bag, found.mcap, found.info)
 
 
 class _ChunkRef(NamedTuple):
@@ -165,8 +128,8 @@ def _read_index(source: _Source) -> _Index:
     """
     path, bag = source.mcap, source.bag
     try:
-        size = path.stat().st_size
-        with open(path, "rb") as fh:
+        with open_regular(path) as fh:
+            size = os.fstat(fh.fileno()).st_size
             head = fh.read(len(MAGIC))
             if size >= len(MAGIC) + FOOTER_LENGTH + len(MAGIC):
                 fh.seek(-(FOOTER_LENGTH + len(MAGIC)), os.SEEK_END)
@@ -177,7 +140,7 @@ def _read_index(source: _Source) -> _Index:
                 msg = f"{bag}: not an MCAP file (bad magic)" if head else f"{bag}: empty file"
                 raise BagError(msg)
             if not tail.endswith(MAGIC) or tail[0] != 0x02:
-                raise BagError(f"{bag}: {_repair_hint(bag)}")
+                raise BagError(_unfinished(source))
             _check_summary_crc(fh, tail, size, bag)
             fh.seek(len(MAGIC))
             opcode, length = _RECORD_HEAD.unpack(fh.read(_RECORD_HEAD.size))
@@ -438,7 +401,7 @@ class BagReader:
         heap: list[tuple[int, int, int, int, bytes]] = []
         next_chunk = 0
         try:
-            with open(self.mcap_path, "rb") as fh:
+            with open_regular(self.mcap_path) as fh:
                 while heap or next_chunk < len(chunks):
                     if next_chunk < len(chunks) and (
                         not heap
@@ -487,7 +450,7 @@ class BagReader:
         # Files without chunk indexes (not ours) are rare: mcap's linear reader will do.
         names = None if wanted is None else [self._index.channels[c].topic for c in wanted]
         try:
-            with open(self.mcap_path, "rb") as fh:
+            with open_regular(self.mcap_path) as fh:
                 reader = SeekingReader(fh, validate_crcs=True)
                 for _, channel, message in reader.iter_messages(
                     topics=names, start_time=start_ns, log_time_order=True
@@ -553,7 +516,7 @@ class BagReader:
         if not indexes:
             return out
         try:
-            with open(self.mcap_path, "rb") as fh:
+            with open_regular(self.mcap_path) as fh:
                 for entry in indexes:
                     fh.seek(entry.offset)
                     record = fh.read(entry.length)

@@ -1,261 +1,227 @@
-"""Recover a bag whose writer died (``huygens-rig repair BAG``, like ``ros2 bag reindex``).
+"""Recover a damaged or unfinished bag: ``huygens-rig repair BAG`` (like ``ros2 bag reindex``).
 
-A killed :class:`~huygens_ros.bag.writer.BagWriter` leaves an MCAP file without summary or
-footer, whose last record may be cut short, and a provisional metadata.yaml.  We read the
-file record by record from the start, keep every record up to the first one that is cut
-short or fails its check (chunk CRC, decompression, parse), and write a complete MCAP with
-summary next to it, which then replaces the original by rename; metadata.yaml is rewritten
-the same way.  The original is never modified in place.
+Everything is checked before anything is touched, and what cannot be kept is listed:
 
-The records are framed here rather than with :class:`mcap.stream_reader.StreamReader`:
-its ``read`` returns a short read silently, so a record cut by the kill would be parsed
-from whatever bytes remain.  Each record's declared length is checked against the bytes
-left in the file first, then its body is parsed by mcap's own record classes.
+1. The bag is located and its files checked (regular files, readable); the MCAP is
+   locked, which fails while its recorder is alive (the recorder holds the lock for its
+   whole life, and the kernel drops it with the process).
+2. The MCAP is scanned (:mod:`huygens_ros.bag.scan`): every record is checked, a damaged
+   chunk is skipped and the scan resyncs at the next good record.  A file that is not
+   this project's bag (another MCAP profile, no ``huygens_ros`` metadata record, channels
+   that are not CDR with ros2msg schemas) is refused.
+3. A bag that is complete and valid is left as it is ("nothing to repair"); one whose
+   MCAP is but whose metadata.yaml is missing or stale gets a new metadata.yaml.
+4. Otherwise a new MCAP is written beside the original under a hidden name, with every
+   good chunk copied as it is, and fsynced.  Only then is the original kept under
+   ``NAME.mcap.orig`` (a hard link: no copy, no extra space) and the new file renamed
+   over ``NAME.mcap``; metadata.yaml likewise (the old one kept as ``metadata.yaml.orig``).
+   Were the process killed at any point, the original bytes stay under one of the names.
 """
 
 from __future__ import annotations
 
 import argparse
-import io
+import errno
 import json
+import mmap
 import os
-import struct
+import shutil
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
 import yaml
-from mcap.data_stream import ReadDataStream
-from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk
+from mcap.records import Channel, Schema
 
 from huygens_ros.bag import schemas
-from huygens_ros.bag.reader import _DECODE_ERRORS, MAGIC, _load_metadata_file, open_bag
+from huygens_ros.bag.files import BagFiles, locate, open_regular, try_lock
+from huygens_ros.bag.reader import _chunk_data, open_bag
+from huygens_ros.bag.scan import Chunk, Dropped, NotOurs, Scan, index_chunk, scan
 from huygens_ros.bag.writer import (
     DEFAULT_CHUNK_SIZE,
-    METADATA_FILE,
     ROSBAG2_RECORD,
     RUN_RECORD,
     McapFileWriter,
     bag_metadata,
     dump_bag_metadata,
-    write_metadata_file,
 )
 from huygens_ros.errors import BagError
 
-_RECORD_HEAD = struct.Struct("<BQ")
-# Records that describe data elsewhere; the new file gets fresh ones.
-_INDEX_OPCODES = {
-    Opcode.MESSAGE_INDEX,
-    Opcode.CHUNK_INDEX,
-    Opcode.ATTACHMENT_INDEX,
-    Opcode.METADATA_INDEX,
-    Opcode.STATISTICS,
-    Opcode.SUMMARY_OFFSET,
-}
+PROG = "huygens-rig repair"
+NOTHING = "nothing to repair"
+METADATA_ONLY = "rebuilt metadata.yaml"
+REPAIRED = "repaired"
 
 
-class _Bad(Exception):
-    """The record at hand is not valid: recovery stops before it."""
+@dataclass
+class _Plan:
+    files: BagFiles
+    scan: Scan
+    channels: dict[int, Channel]  # the channels the new file defines
+    schemas: dict[int, Schema]  # and their schemas
+    orphans: int  # messages on channels whose definition was lost
+    action: str
+    info: dict[str, Any]  # the new rosbag2_bagfile_information
 
 
-class _Copier:
-    """Feeds recovered records into a new MCAP, renumbering schemas and channels."""
-
-    def __init__(self, out: McapFileWriter) -> None:
-        self.out = out
-        self.schema_ids: dict[int, int] = {0: 0}
-        self.schemas: dict[int, Schema] = {}
-        self.channel_ids: dict[int, int] = {}
-        self.channels: dict[int, Channel] = {}
-        self.counts: dict[int, int] = {}
-        self.run_record: dict[str, str] | None = None
-        self.start_ns: int | None = None
-        self.end_ns: int | None = None
-
-    def schema(self, schema: Schema) -> None:
-        known = self.schemas.get(schema.id)
-        if known is not None:
-            if known != schema:
-                raise _Bad(f"schema {schema.id} redefined")
-            return
-        self.schemas[schema.id] = schema
-        self.schema_ids[schema.id] = self.out.add_schema(schema.name, schema.encoding, schema.data)
-
-    def channel(self, channel: Channel) -> None:
-        known = self.channels.get(channel.id)
-        if known is not None:
-            if known != channel:
-                raise _Bad(f"channel {channel.id} redefined")
-            return
-        if channel.schema_id not in self.schema_ids:
-            raise _Bad(f"channel {channel.topic!r} refers to undefined schema {channel.schema_id}")
-        self.channels[channel.id] = channel
-        self.counts[channel.id] = 0
-        self.channel_ids[channel.id] = self.out.add_channel(
-            channel.topic,
-            channel.message_encoding,
-            self.schema_ids[channel.schema_id],
-            channel.metadata,
-        )
-
-    def metadata(self, record: Metadata) -> None:
-        # rosbag2's record describes the whole bag; a new one is written at the end.
-        if record.name == ROSBAG2_RECORD:
-            return
-        if record.name == RUN_RECORD:
-            self.run_record = dict(record.metadata)
-        self.out.add_metadata(record.name, record.metadata)
-
-    def check_messages(self, messages: list[Message]) -> None:
-        for message in messages:
-            if message.channel_id not in self.channel_ids:
-                raise _Bad(f"message on undefined channel {message.channel_id}")
-
-    def message(self, message: Message) -> None:
-        self.out.add_message(
-            self.channel_ids[message.channel_id],
-            message.log_time,
-            message.publish_time,
-            message.sequence,
-            message.data,
-        )
-        self.counts[message.channel_id] += 1
-        t = message.log_time
-        if self.start_ns is None or t < self.start_ns:
-            self.start_ns = t
-        if self.end_ns is None or t > self.end_ns:
-            self.end_ns = t
-        if self.out.chunk_bytes >= DEFAULT_CHUNK_SIZE:
-            self.out.flush()
+# -- deciding -------------------------------------------------------------------------------
 
 
-def _scan(src: IO[bytes], size: int, copier: _Copier) -> dict[str, Any]:
-    """Copy valid records from `src`; report where and why the scan stopped."""
-    if src.read(len(MAGIC)) != MAGIC:
-        raise BagError("not an MCAP file (bad magic); nothing can be recovered")
-    pos = len(MAGIC)
-    chunks = 0
-    first = True
-    while True:
-        head = src.read(_RECORD_HEAD.size)
-        if not head:
-            return {"stopped": "end of file without summary", "good_end": pos, "chunks": chunks}
-        if len(head) < _RECORD_HEAD.size:
-            return {
-                "stopped": f"record cut short at byte {pos}",
-                "good_end": pos,
-                "chunks": chunks,
-            }
-        opcode, length = _RECORD_HEAD.unpack(head)
-        if length > size - pos - _RECORD_HEAD.size:
-            return {
-                "stopped": f"record cut short at byte {pos}",
-                "good_end": pos,
-                "chunks": chunks,
-            }
-        body = src.read(length)
-        try:
-            if first and opcode != Opcode.HEADER:
-                raise _Bad("first record is not a header")
-            if opcode in (Opcode.DATA_END, Opcode.FOOTER):
-                return {
-                    "stopped": "end of data section",
-                    "good_end": pos + 9 + length,
-                    "chunks": chunks,
-                    "complete": True,
-                }
-            _copy_record(opcode, body, copier)
-        except _Bad as exc:
-            return {
-                "stopped": f"bad record at byte {pos}: {exc}",
-                "good_end": pos,
-                "chunks": chunks,
-            }
-        if opcode == Opcode.CHUNK:
-            chunks += 1
-        first = False
-        pos += _RECORD_HEAD.size + length
+def _definitions(found: Scan) -> tuple[dict[int, Channel], dict[int, Schema]]:
+    """Channels (with schemas) of the data section, plus any only the summary defines."""
+    channels, known = dict(found.channels), dict(found.schemas)
+    if found.summary is not None:
+        for cid, channel in found.summary.index.channels.items():
+            channels.setdefault(cid, channel)
+        for sid, schema in found.summary.index.schemas.items():
+            known.setdefault(sid, schema)
+    channels = {cid: ch for cid, ch in channels.items() if ch.schema_id in known}
+    used = {ch.schema_id for ch in channels.values()}
+    return channels, {sid: sc for sid, sc in known.items() if sid in used}
 
 
-def _copy_record(opcode: int, body: bytes, copier: _Copier) -> None:
-    stream = ReadDataStream(io.BytesIO(body))
+def _refusal(found: Scan, channels: dict[int, Channel], known: dict[int, Schema]) -> str | None:
+    library = found.header.library if found.header is not None else ""
+    if found.metadata_record(RUN_RECORD) is None and not library.startswith("huygens_ros/"):
+        return "not a huygens_ros bag (no huygens_ros metadata record)"
+    for channel in channels.values():
+        if channel.message_encoding != schemas.MESSAGE_ENCODING:
+            return f"topic {channel.topic!r} is encoded as {channel.message_encoding!r}, not 'cdr'"
+        encoding = known[channel.schema_id].encoding
+        if encoding != schemas.SCHEMA_ENCODING:
+            return f"topic {channel.topic!r} has a {encoding!r} schema, not 'ros2msg'"
+    return None
+
+
+def _intact(found: Scan) -> bool:
+    """Whether the MCAP is complete and its summary agrees with every record."""
+    summary = found.summary
+    if (
+        summary is None
+        or not found.magic_ok
+        or found.header is None
+        or found.dropped
+        or found.notes
+        or found.loose
+        or found.data_end != summary.start
+        or found.metadata_record(ROSBAG2_RECORD) is None
+    ):
+        return False
+    index = summary.index
+    stats = index.statistics
+    assert stats is not None
+    counts: dict[int, int] = dict.fromkeys(found.channels, 0)
+    for chunk in found.chunks:
+        if chunk.times_wrong or chunk.index_wrong or set(chunk.index_offsets) != set(chunk.index):
+            return False
+        for cid, entries in chunk.index.items():
+            counts[cid] = counts.get(cid, 0) + len(entries) // 2
+    refs = sorted(index.chunks, key=lambda c: c.offset)
+    scanned = [
+        (c.offset, c.length, c.start_ns, c.end_ns, c.index_length, c.index_offsets)
+        for c in found.chunks
+    ]
+    indexed = [
+        (r.offset, r.length, r.start, r.end, r.index_length, r.channel_offsets()) for r in refs
+    ]
+    metadata = sorted((m.offset, m.length, m.name) for m in index.metadata)
+    times = (
+        (min(c.start_ns for c in found.chunks), max(c.end_ns for c in found.chunks))
+        if found.chunks
+        else None
+    )
+    return (
+        scanned == indexed
+        and metadata == sorted((pos, length, m.name) for pos, length, m in found.metadata)
+        and index.schemas == found.schemas
+        and index.channels == found.channels
+        and stats.message_count == found.messages
+        and stats.chunk_count == len(found.chunks)
+        and {c: n for c, n in stats.channel_message_counts.items() if n}
+        == {c: n for c, n in counts.items() if n}
+        and (times is None or (stats.message_start_time, stats.message_end_time) == times)
+    )
+
+
+def _recorded_info(found: Scan) -> dict[str, Any] | None:
+    record = found.metadata_record(ROSBAG2_RECORD)
     try:
-        if opcode == Opcode.HEADER:
-            header = Header.read(stream)
-            if header.profile != schemas.PROFILE:
-                raise _Bad(f"profile {header.profile!r} is not 'ros2'")
-        elif opcode == Opcode.SCHEMA:
-            copier.schema(Schema.read(stream))
-        elif opcode == Opcode.CHANNEL:
-            copier.channel(Channel.read(stream))
-        elif opcode == Opcode.METADATA:
-            copier.metadata(Metadata.read(stream))
-        elif opcode == Opcode.MESSAGE:
-            message = Message.read(stream, len(body))
-            copier.check_messages([message])
-            copier.message(message)
-        elif opcode == Opcode.CHUNK:
-            # A short body would be read without complaint: check the declared sizes.
-            (name_length,) = struct.unpack_from("<I", body, 28)
-            (data_length,) = struct.unpack_from("<Q", body, 32 + name_length)
-            if 40 + name_length + data_length != len(body):
-                raise _Bad("chunk sizes do not add up")
-            chunk = Chunk.read(stream)
-            # The whole chunk is checked before any of it is copied.
-            records = breakup_chunk(chunk, validate_crc=True)
-            for record in records:
-                if isinstance(record, Schema):
-                    copier.schema(record)
-                elif isinstance(record, Channel):
-                    copier.channel(record)
-            messages = [r for r in records if isinstance(r, Message)]
-            copier.check_messages(messages)
-            for message in messages:
-                copier.message(message)
-        elif opcode in _INDEX_OPCODES or opcode == Opcode.ATTACHMENT:
-            pass  # indexes are regenerated; this package never writes attachments
-        else:
-            raise _Bad(f"unknown opcode 0x{opcode:02x}")
-    except _DECODE_ERRORS as exc:
-        raise _Bad(f"{type(exc).__name__}: {exc}") from None
+        info = (
+            schemas.yaml_load(record.metadata.get("serialized_metadata", "")) if record else None
+        )
+    except yaml.YAMLError:
+        return None
+    return info if isinstance(info, dict) else None
 
 
-def _locate(path: Path) -> tuple[Path | None, Path, dict[str, Any] | None]:
-    """(bag directory or None, MCAP file, old metadata.yaml info if readable)."""
-    if not path.exists():
-        msg = f"{path}: no such bag (path does not exist)"
-        raise BagError(msg)
-    if not path.is_dir():
-        if path.suffix != ".mcap":
-            msg = f"{path}: not a rosbag2 directory nor a .mcap file"
-            raise BagError(msg)
-        return None, path, None
-    info: dict[str, Any] | None = None
-    if (path / METADATA_FILE).exists():
-        try:
-            info = _load_metadata_file(path)
-        except BagError:
-            info = None  # rebuilt from the MCAP below
-    names = info.get("relative_file_paths") if info else None
-    if isinstance(names, list) and len(names) == 1 and isinstance(names[0], str):
-        mcap = path / Path(names[0]).name
-        if mcap.is_file():
-            return path, mcap, info
-    candidates = sorted(p for p in path.glob("*.mcap") if not p.name.startswith("."))
-    if len(candidates) != 1:
-        found = ", ".join(p.name for p in candidates) or "none"
-        msg = f"{path}: expected one .mcap file in the bag directory, found {found}"
-        raise BagError(msg)
-    return path, candidates[0], info
+def _plan(files: BagFiles, found: Scan) -> _Plan:
+    channels, known = _definitions(found)
+    problem = _refusal(found, channels, known)
+    if problem is not None:
+        raise BagError(f"{files.bag}: {problem}; nothing changed")
+    orphans = sum(
+        len(entries) // 2
+        for chunk in found.chunks
+        for cid, entries in chunk.index.items()
+        if cid not in channels
+    ) + sum(1 for m in found.loose if m.channel_id not in channels)
+    if _intact(found) and orphans == 0:
+        info = _recorded_info(found)
+        if info is not None and info.get("message_count") == found.messages:
+            fine = files.directory is None or files.info == info
+            action = NOTHING if fine else METADATA_ONLY
+            return _Plan(files, found, channels, known, 0, action, info)
+    info = _new_info(files, found, channels, known)
+    return _Plan(files, found, channels, known, orphans, REPAIRED, info)
 
 
-def _custom_data(copier: _Copier, info: dict[str, Any] | None) -> dict[str, str]:
-    if copier.run_record is not None:
+def _topic_counts(found: Scan, channels: dict[int, Channel]) -> dict[int, int]:
+    counts = dict.fromkeys(channels, 0)
+    for chunk in found.chunks:
+        for cid, entries in chunk.index.items():
+            if cid in counts:
+                counts[cid] += len(entries) // 2
+    for message in found.loose:
+        if message.channel_id in counts:
+            counts[message.channel_id] += 1
+    return counts
+
+
+def _kept_times(found: Scan, channels: dict[int, Channel]) -> tuple[int | None, int | None]:
+    times = [
+        t
+        for chunk in found.chunks
+        for cid, entries in chunk.index.items()
+        if cid in channels
+        for t in (min(entries[0::2]), max(entries[0::2]))
+    ] + [m.log_time for m in found.loose if m.channel_id in channels]
+    return (min(times), max(times)) if times else (None, None)
+
+
+def _new_info(
+    files: BagFiles, found: Scan, channels: dict[int, Channel], known: dict[int, Schema]
+) -> dict[str, Any]:
+    counts = _topic_counts(found, channels)
+    start, end = _kept_times(found, channels)
+    return bag_metadata(
+        file_name=files.mcap.name,
+        topics=[
+            (ch.topic, known[ch.schema_id].name, _qos(ch), counts[cid])
+            for cid, ch in channels.items()
+        ],
+        start_ns=start,
+        end_ns=end,
+        custom_data=_custom_data(found, files.info),
+    )
+
+
+def _custom_data(found: Scan, info: dict[str, Any] | None) -> dict[str, str]:
+    record = found.metadata_record(RUN_RECORD)
+    if record is not None:
         out: dict[str, str] = {}
-        for key, text in copier.run_record.items():
+        for key, text in record.metadata.items():
             try:
                 value = json.loads(text)
             except ValueError:
@@ -274,72 +240,154 @@ def _qos(channel: Channel) -> list[dict[str, Any]]:
         return []
 
 
-def repair(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Rebuild a killed writer's bag in place (via temp files and renames).
+# -- writing --------------------------------------------------------------------------------
 
-    Returns what was recovered: ``messages``, ``topics`` (name -> count), ``start_ns``,
-    ``end_ns``, ``chunks`` (source chunks kept), ``bytes_dropped``, ``stopped`` (why the
-    scan ended) and ``complete`` (the source already had its whole data section).
-    """
-    bag_dir, mcap_path, info = _locate(Path(path))
-    size = mcap_path.stat().st_size
-    tmp = mcap_path.with_name(f".{mcap_path.name}.repair-tmp")
+
+def _write_mcap(plan: _Plan, mm: Any, dst: IO[bytes], spill_dir: Path) -> None:
+    found, channels = plan.scan, plan.channels
+    out = McapFileWriter(dst, spill_dir=spill_dir)
     try:
-        with open(mcap_path, "rb") as src, open(tmp, "wb") as dst:
-            out = McapFileWriter(dst, spill_dir=mcap_path.parent)
-            copier = _Copier(out)
-            try:
-                scan = _scan(src, size, copier)
-            except BaseException:
-                out.close_spill()
-                raise
-            topics = [
-                (
-                    ch.topic,
-                    copier.schemas[ch.schema_id].name if ch.schema_id in copier.schemas else "",
-                    _qos(ch),
-                    copier.counts[ch.id],
-                )
-                for ch in copier.channels.values()
-            ]
-            name = mcap_path.name
-            new_info = bag_metadata(
-                file_name=name,
-                topics=topics,
-                start_ns=copier.start_ns,
-                end_ns=copier.end_ns,
-                custom_data=_custom_data(copier, info),
+        for sid, schema in plan.schemas.items():
+            out.add_schema(schema.name, schema.encoding, schema.data, schema_id=sid)
+        for cid, ch in channels.items():
+            out.add_channel(
+                ch.topic, ch.message_encoding, ch.schema_id, ch.metadata, channel_id=cid
             )
-            out.flush()
-            out.add_metadata(ROSBAG2_RECORD, {"serialized_metadata": dump_bag_metadata(new_info)})
-            out.finish()
-            dst.flush()
-            os.fsync(dst.fileno())
+        for _, _, record in found.metadata:
+            if record.name != ROSBAG2_RECORD:  # describes the old file; a new one follows
+                out.add_metadata(record.name, record.metadata)
+        for chunk in found.chunks:
+            _copy_chunk(out, mm, chunk, channels)
+        for message in found.loose:
+            if message.channel_id in channels:
+                _add(
+                    out,
+                    message.channel_id,
+                    message.log_time,
+                    message.publish_time,
+                    message.sequence,
+                    message.data,
+                )
+        out.flush()
+        out.add_metadata(ROSBAG2_RECORD, {"serialized_metadata": dump_bag_metadata(plan.info)})
+        out.finish()
+    except BaseException:
+        out.close_spill()
+        raise
+
+
+def _add(out: McapFileWriter, *message: Any) -> None:
+    out.add_message(*message)
+    if out.chunk_bytes >= DEFAULT_CHUNK_SIZE:
+        out.flush()
+
+
+def _copy_chunk(out: McapFileWriter, mm: Any, chunk: Chunk, channels: dict[int, Channel]) -> None:
+    record = mm[chunk.offset : chunk.offset + chunk.length]
+    if set(chunk.index) <= set(channels):
+        if chunk.times_wrong:  # the CRC does not cover the header: rebuild it
+            record = _retimed(record, chunk)
+        out.add_chunk_record(
+            record,
+            chunk.index,
+            start_ns=chunk.start_ns,
+            end_ns=chunk.end_ns,
+            compression=chunk.compression,
+            compressed_size=chunk.compressed_size,
+            uncompressed_size=chunk.uncompressed_size,
+        )
+        return
+    # Some of its channels are undefined: keep the messages of the others, re-chunked.
+    data = _chunk_data(record)
+    index, _, _, _ = index_chunk(data, 0)
+    entries = sorted(
+        (pos, cid) for cid, pairs in index.items() if cid in channels for pos in pairs[1::2]
+    )
+    for pos, cid in entries:
+        length = int.from_bytes(data[pos + 1 : pos + 9], "little")
+        sequence = int.from_bytes(data[pos + 11 : pos + 15], "little")
+        log_time = int.from_bytes(data[pos + 15 : pos + 23], "little")
+        publish = int.from_bytes(data[pos + 23 : pos + 31], "little")
+        _add(out, cid, log_time, publish, sequence, data[pos + 31 : pos + 9 + length])
+
+
+def _retimed(record: bytes, chunk: Chunk) -> bytes:
+    return (
+        record[:9]
+        + chunk.start_ns.to_bytes(8, "little")
+        + chunk.end_ns.to_bytes(8, "little")
+        + record[25:]
+    )
+
+
+def _tmp_name(target: Path) -> Path:
+    return target.with_name(f".{target.name}.repair-tmp")
+
+
+def _keep_name(target: Path) -> Path:
+    """``NAME.orig``, or ``NAME.orig.2`` and on when an earlier repair kept one."""
+    candidate = target.with_name(f"{target.name}.orig")
+    n = 1
+    while os.path.lexists(candidate):
+        n += 1
+        candidate = target.with_name(f"{target.name}.orig.{n}")
+    return candidate
+
+
+def _fsynced(path: Path, write: Any) -> None:
+    with open(path, "wb") as out:
+        write(out)
+        out.flush()
+        os.fsync(out.fileno())
+
+
+def _keep(target: Path) -> Path:
+    """Give the original a second name (a hard link, or a copy where links fail)."""
+    kept = _keep_name(target)
+    try:
+        os.link(target, kept)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        msg = f"{mcap_path}: repair failed: {exc.strerror or exc}"
+        if exc.errno not in (errno.EPERM, errno.EXDEV, errno.EMLINK, errno.ENOTSUP):
+            raise
+        shutil.copy2(target, kept)
+    return kept
+
+
+def _commit(plan: _Plan, mm: Any) -> dict[str, str]:
+    """Write the new files beside the old, then swap them in; returns what was kept."""
+    files = plan.files
+    directory = files.mcap.parent
+    staged: list[tuple[Path, Path]] = []
+    kept: dict[str, str] = {}
+    try:
+        if plan.action == REPAIRED:
+            tmp = _tmp_name(files.mcap)
+            staged.append((tmp, files.mcap))
+            _fsynced(tmp, lambda out: _write_mcap(plan, mm, out, directory))
+        meta = files.metadata_file
+        if meta is not None:
+            tmp = _tmp_name(meta)
+            staged.append((tmp, meta))
+            text = schemas.yaml_dump({"rosbag2_bagfile_information": plan.info})
+            _fsynced(tmp, lambda out: out.write(text.encode("utf-8")))
+        for _, target in staged:
+            if os.path.lexists(target):
+                kept[target.name] = str(_keep(target))
+    except OSError as exc:
+        for tmp, _ in staged:
+            tmp.unlink(missing_ok=True)
+        for path in kept.values():
+            Path(path).unlink(missing_ok=True)
+        msg = f"{files.bag}: repair failed, nothing changed: {exc.strerror or exc}"
         raise BagError(msg) from None
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        for tmp, _ in staged:
+            tmp.unlink(missing_ok=True)
         raise
-    os.replace(tmp, mcap_path)
-    if bag_dir is not None:
-        write_metadata_file(bag_dir, new_info)
-    _fsync_dir(mcap_path.parent)
-    # The result must be a bag every reader accepts; fail loudly here rather than later.
-    open_bag(bag_dir if bag_dir is not None else mcap_path)
-    return {
-        "path": str(bag_dir if bag_dir is not None else mcap_path),
-        "messages": sum(copier.counts.values()),
-        "topics": {ch.topic: copier.counts[ch.id] for ch in copier.channels.values()},
-        "start_ns": copier.start_ns,
-        "end_ns": copier.end_ns,
-        "chunks": scan["chunks"],
-        # A complete source loses nothing: its summary is rebuilt, not dropped.
-        "bytes_dropped": 0 if scan.get("complete") else size - scan["good_end"],
-        "stopped": scan["stopped"],
-        "complete": bool(scan.get("complete", False)),
-    }
+    for tmp, target in staged:
+        os.replace(tmp, target)
+    _fsync_dir(directory)
+    return kept
 
 
 def _fsync_dir(directory: Path) -> None:
@@ -356,38 +404,166 @@ def _fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``huygens-rig repair BAG``: 0 when repaired, 1 for a bag problem, 2 for bad arguments."""
+# -- the command ----------------------------------------------------------------------------
+
+
+def repair(path: str | os.PathLike[str], *, dry_run: bool = False) -> dict[str, Any]:
+    """Repair a bag (see the module's docstring); returns what was kept and dropped.
+
+    `dry_run` reports what would be done and touches nothing.  Raises BagError, with
+    nothing changed, for a path that is not a bag of this project or cannot be read, a
+    bag still being recorded, or a failure while writing the repaired files.
+    """
+    files = locate(path, rebuild=True)
+    with open_regular(files.mcap) as fh:
+        try:
+            if not try_lock(fh):
+                msg = (
+                    f"{files.bag}: still being recorded (its writer holds the lock); "
+                    "stop the recording first; nothing changed"
+                )
+                raise BagError(msg)
+            size = os.fstat(fh.fileno()).st_size
+            if size == 0:
+                raise BagError(f"{files.bag}: empty file; nothing to recover")
+            mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+        except OSError as exc:
+            msg = f"{files.mcap}: cannot read: {exc.strerror or exc}"
+            raise BagError(msg) from None
+        try:
+            try:
+                found = scan(mm, size)
+            except NotOurs as exc:
+                raise BagError(f"{files.bag}: {exc}; nothing changed") from None
+            except OSError as exc:
+                raise BagError(f"{files.mcap}: cannot read: {exc.strerror or exc}") from None
+            plan = _plan(files, found)
+            kept = {} if dry_run or plan.action == NOTHING else _commit(plan, mm)
+        finally:
+            mm.close()
+    if kept:
+        open_bag(files.bag)  # the result must be a bag every reader accepts
+    return _report(plan, kept, dry_run=dry_run)
+
+
+def _report(plan: _Plan, kept: dict[str, str], *, dry_run: bool) -> dict[str, Any]:
+    found, channels = plan.scan, plan.channels
+    counts = _topic_counts(found, channels)
+    start, end = _kept_times(found, channels)
+    _fill_gaps(found)
+    stats = found.summary.index.statistics if found.summary is not None else None
+    messages = sum(counts.values())
+    return {
+        "path": str(plan.files.bag),
+        "action": ("would be " if dry_run and plan.action != NOTHING else "") + plan.action,
+        "messages": messages,
+        "topics": {ch.topic: counts[cid] for cid, ch in channels.items()},
+        "start_ns": start,
+        "end_ns": end,
+        "chunks": len(found.chunks),
+        "dropped": [_dropped(d) for d in found.dropped],
+        "orphans": plan.orphans,
+        # The summary's count, when it survived, says exactly how many are gone.
+        "messages_lost": None if stats is None else stats.message_count - messages,
+        "bytes_dropped": sum(d.end - d.start for d in found.dropped),
+        "notes": ([found.summary_problem] if found.summary_problem else []) + found.notes,
+        "complete": found.data_end is not None,
+        "kept": kept,
+    }
+
+
+def _fill_gaps(found: Scan) -> None:
+    """A dropped stretch whose times are unknown lay between its neighbours' times."""
+    for dropped in found.dropped:
+        if dropped.start_ns is not None:
+            continue
+        before = [c.end_ns for c in found.chunks if c.offset < dropped.start]
+        after = [c.start_ns for c in found.chunks if c.offset >= dropped.end]
+        if before or after:
+            dropped.start_ns = max(before) if before else None
+            dropped.end_ns = min(after) if after else None
+
+
+def _dropped(d: Dropped) -> dict[str, Any]:
+    return {
+        "bytes": [d.start, d.end],
+        "reason": d.reason,
+        "unfinished": d.unfinished,
+        "chunks": d.chunks,
+        "messages": d.messages,
+        "start_ns": d.start_ns,
+        "end_ns": d.end_ns,
+    }
+
+
+def _seconds(ns: int | None) -> str:
+    return "?" if ns is None else f"{ns / 1e9:.3f}"
+
+
+def describe(result: dict[str, Any]) -> list[str]:
+    """The report as lines for a terminal."""
+    total = f"{result['messages']} messages on {len(result['topics'])} topics"
+    if result["start_ns"] is not None:
+        total += f", t = {_seconds(result['start_ns'])} .. {_seconds(result['end_ns'])} s"
+    lines = [f"{result['path']}: {result['action']}: {total}"]
+    for d in result["dropped"]:
+        what = f"{d['chunks']} chunk{'s' if d['chunks'] != 1 else ''}" if d["chunks"] else "data"
+        count = "messages unknown" if d["messages"] is None else f"{d['messages']} messages"
+        span = f"t = {_seconds(d['start_ns'])} .. {_seconds(d['end_ns'])} s"
+        first, last = d["bytes"]
+        lines.append(f"  dropped bytes {first}..{last} ({d['reason']}): {what}, {count}, {span}")
+    if result["orphans"]:
+        lines.append(
+            f"  dropped {result['orphans']} messages on channels whose definition is lost"
+        )
+    if result["messages_lost"]:
+        lines.append(f"  messages lost in all (the summary's count): {result['messages_lost']}")
+    for note in result["notes"]:
+        lines.append(f"  note: {note}")
+    for name, where in result["kept"].items():
+        lines.append(f"  the original {name} is kept as {where}")
+    return lines
+
+
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="huygens-rig repair",
-        description="Recover a bag whose recorder was killed (like `ros2 bag reindex`): keep "
-        "every message up to the first damaged record and rebuild the index and metadata.yaml.",
+        prog=PROG,
+        description=(
+            "Recover a bag whose recorder was killed or whose file was damaged. Every "
+            "record is checked; damaged chunks are skipped (and listed) and the rest is "
+            "kept. The repaired MCAP is written beside the original and then renamed "
+            "over it; the original stays as NAME.mcap.orig (and metadata.yaml.orig). A "
+            "complete, valid bag is left untouched. Refuses bags still being recorded "
+            "and files that are not huygens_ros bags."
+        ),
     )
     parser.add_argument("bag", help="rosbag2 directory (or .mcap file)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    parser.add_argument(
+        "--dry-run", action="store_true", help="report what would be done; change nothing"
+    )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``huygens-rig repair``: 0 when repaired (or nothing to repair), 1 for a bag problem
+    (refused or failed, nothing changed), 2 for bad arguments."""
     try:
-        args = parser.parse_args(argv)
+        args = _parser().parse_args(argv)
     except SystemExit as exc:  # argparse has printed its usage line already
         return int(exc.code) if isinstance(exc.code, int) else 2
     try:
-        result = repair(args.bag)
+        result = repair(args.bag, dry_run=args.dry_run)
     except BagError as exc:
-        print(f"huygens-rig repair: {exc}", file=sys.stderr)
+        print(f"{PROG}: {exc}", file=sys.stderr)
         return 1
     if args.json:
         print(json.dumps(result, indent=2))
-        return 0
-    span = ""
-    if result["start_ns"] is not None:
-        span = f", t = {result['start_ns'] / 1e9:.3f} .. {result['end_ns'] / 1e9:.3f} s"
-    state = "was complete" if result["complete"] else f"stopped: {result['stopped']}"
-    print(
-        f"{result['path']}: {result['messages']} messages on {len(result['topics'])} topics"
-        f"{span}; {state}; {result['bytes_dropped']} bytes dropped"
-    )
-    for topic, count in result["topics"].items():
-        print(f"  {topic:<34} {count:>9}")
+    else:
+        print("\n".join(describe(result)))
+        for topic, count in result["topics"].items():
+            print(f"  {topic:<34} {count:>9}")
     return 0
 
 
-__all__ = ["main", "repair"]
+__all__ = ["PROG", "describe", "main", "repair"]

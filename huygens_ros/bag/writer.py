@@ -44,9 +44,9 @@ from mcap.records import (
 
 from huygens_ros import __version__
 from huygens_ros.bag import schemas
+from huygens_ros.bag.files import METADATA_FILE, lock_for_writing
 from huygens_ros.errors import BagError
 
-METADATA_FILE = "metadata.yaml"
 METADATA_VERSION = 9
 STORAGE_ID = "mcap"
 # MCAP metadata record names: rosbag2's own (read by `ros2 bag info file.mcap`), and ours,
@@ -254,17 +254,27 @@ class McapFileWriter:
     def chunk_count(self) -> int:
         return self._chunk_count
 
-    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
-        schema = Schema(id=len(self._schemas) + 1, data=data, encoding=encoding, name=name)
+    def add_schema(
+        self, name: str, encoding: str, data: bytes, *, schema_id: int | None = None
+    ) -> int:
+        """Write a schema record; ids count from 1 unless `schema_id` (a copy's) is given."""
+        sid = len(self._schemas) + 1 if schema_id is None else schema_id
+        schema = Schema(id=sid, data=data, encoding=encoding, name=name)
         self._schemas[schema.id] = schema
         self._emit(_record(schema))
         return schema.id
 
     def add_channel(
-        self, topic: str, message_encoding: str, schema_id: int, metadata: dict[str, str]
+        self,
+        topic: str,
+        message_encoding: str,
+        schema_id: int,
+        metadata: dict[str, str],
+        *,
+        channel_id: int | None = None,
     ) -> int:
         channel = Channel(
-            id=len(self._channels) + 1,
+            id=len(self._channels) + 1 if channel_id is None else channel_id,
             topic=topic,
             message_encoding=message_encoding,
             metadata=dict(metadata),
@@ -347,7 +357,10 @@ class McapFileWriter:
 
     def close_spill(self) -> None:
         """Drop the chunk-index spill file without finishing (abandoned write)."""
-        self._spill.close()
+        try:
+            self._spill.close()
+        except OSError:
+            pass  # its buffer could not be flushed: nothing needs it any more
 
     # -- internals ----------------------------------------------------------------------
 
@@ -365,7 +378,6 @@ class McapFileWriter:
     def _write_chunk(self) -> None:
         data = bytes(self._chunk)
         compressed = self._compress(data)
-        chunk_start = self._pos
         record = _record(
             Chunk(
                 compression=self._compression,
@@ -376,40 +388,86 @@ class McapFileWriter:
                 uncompressed_size=len(data),
             )
         )
+        self._emit_chunk(
+            record,
+            self._chunk_index,
+            ChunkIndex(
+                chunk_length=len(record),
+                chunk_start_offset=0,
+                compression=self._compression,
+                compressed_size=len(compressed),
+                message_end_time=self._chunk_end,
+                message_index_length=0,
+                message_index_offsets={},
+                message_start_time=self._chunk_start,
+                uncompressed_size=len(data),
+            ),
+            self._chunk_messages,
+        )
+        self._reset_chunk()
+
+    def add_chunk_record(
+        self,
+        record: bytes,
+        index: dict[int, array[int]],
+        *,
+        start_ns: int,
+        end_ns: int,
+        compression: str,
+        compressed_size: int,
+        uncompressed_size: int,
+    ) -> None:
+        """Copy a whole, checked chunk record of another file as it is (repair).
+
+        `index` is its messages' (log time, byte in chunk) pairs per channel, flat.
+        """
+        if self._chunk_messages:
+            self._write_chunk()
+        for channel_id, entries in index.items():
+            self._channel_counts[channel_id] += len(entries) // 2
+        self._emit_chunk(
+            record,
+            index,
+            ChunkIndex(
+                chunk_length=len(record),
+                chunk_start_offset=0,
+                compression=compression,
+                compressed_size=compressed_size,
+                message_end_time=end_ns,
+                message_index_length=0,
+                message_index_offsets={},
+                message_start_time=start_ns,
+                uncompressed_size=uncompressed_size,
+            ),
+            sum(len(e) for e in index.values()) // 2,
+        )
+
+    def _emit_chunk(
+        self, record: bytes, index: dict[int, array[int]], info: ChunkIndex, messages: int
+    ) -> None:
+        """Write a chunk record and its message indexes; spill its chunk index."""
+        info.chunk_start_offset = self._pos
         self._emit(record)
         index_start = self._pos
-        offsets: dict[int, int] = {}
-        for channel_id in sorted(self._chunk_index):
-            entries = self._chunk_index[channel_id]
+        for channel_id in sorted(index):
+            entries = index[channel_id]
             if sys.byteorder != "little":
+                entries = array("Q", entries)
                 entries.byteswap()
             body = entries.tobytes()
-            offsets[channel_id] = self._pos
+            info.message_index_offsets[channel_id] = self._pos
             self._emit(_INDEX_HEADER.pack(0x07, 6 + len(body), channel_id, len(body)))
             self._emit(body)
-        self._spill.write(
-            _record(
-                ChunkIndex(
-                    chunk_length=len(record),
-                    chunk_start_offset=chunk_start,
-                    compression=self._compression,
-                    compressed_size=len(compressed),
-                    message_end_time=self._chunk_end,
-                    message_index_length=self._pos - index_start,
-                    message_index_offsets=offsets,
-                    message_start_time=self._chunk_start,
-                    uncompressed_size=len(data),
-                )
-            )
-        )
+        info.message_index_length = self._pos - index_start
+        self._spill.write(_record(info))
+        start, end = info.message_start_time, info.message_end_time
         if self._message_count == 0:
-            self._start_ns, self._end_ns = self._chunk_start, self._chunk_end
+            self._start_ns, self._end_ns = start, end
         else:
-            self._start_ns = min(self._start_ns, self._chunk_start)
-            self._end_ns = max(self._end_ns, self._chunk_end)
-        self._message_count += self._chunk_messages
+            self._start_ns = min(self._start_ns, start)
+            self._end_ns = max(self._end_ns, end)
+        self._message_count += messages
         self._chunk_count += 1
-        self._reset_chunk()
 
     def _statistics(self) -> Statistics:
         return Statistics(
@@ -493,16 +551,29 @@ class BagWriter:
         self._end_ns: int | None = None
         self._chunk_began_ns = 0
         self._closed = False
+        self._failed: str | None = None  # why writing stopped (the stream is closed then)
 
         try:
             self._stream: IO[bytes] = open(self.mcap_path, "xb")
         except OSError as exc:
             msg = f"{self.mcap_path}: cannot create: {exc.strerror}"
             raise BagError(msg) from None
-        self._mcap = McapFileWriter(self._stream, compression=compression, spill_dir=self.path)
-        self._mcap.add_metadata(RUN_RECORD, self._run_record)
-        self._stream.flush()
-        self._write_metadata_file()
+        try:
+            # Held for the recording's life: repair refuses the bag while it is.
+            lock_for_writing(self._stream.fileno(), self.mcap_path)
+            self._mcap = McapFileWriter(
+                self._stream, compression=compression, spill_dir=self.path
+            )
+            self._mcap.add_metadata(RUN_RECORD, self._run_record)
+            self._stream.flush()
+            self._write_metadata_file()
+        except OSError as exc:
+            self._stream.close()
+            msg = f"{self.path}: cannot start the bag: {exc.strerror or exc}"
+            raise BagError(msg) from None
+        except BaseException:
+            self._stream.close()
+            raise
 
     # -- public API ---------------------------------------------------------------------
 
@@ -569,11 +640,18 @@ class BagWriter:
             },
         )
         self._topics[name] = _Topic(name, msgtype, profiles, channel_id)
-        self._stream.flush()
-        self._write_metadata_file()
+        try:
+            self._stream.flush()
+            self._write_metadata_file()
+        except OSError as exc:
+            self._fail(exc)
 
     def write(self, topic: str, log_time_ns: int, data: bytes) -> None:
-        """Append one serialized (CDR) message logged at `log_time_ns` (simulation ns)."""
+        """Append one serialized (CDR) message logged at `log_time_ns` (simulation ns).
+
+        An I/O error (a full disk) raises BagError naming the bag; the writer is then
+        closed, and what reached the file can be repaired.
+        """
         if self._closed:
             self._check_open()
         entry = self._topics.get(topic)
@@ -596,7 +674,7 @@ class BagWriter:
         # disk, and the open chunk spans less than flush_every_ns of it.
         if mcap.chunk_messages:
             if high - self._chunk_began_ns >= self._flush_every_ns:
-                mcap.flush()
+                self._flush_chunk()
                 self._chunk_began_ns = high
         else:
             self._chunk_began_ns = high
@@ -612,7 +690,7 @@ class BagWriter:
             self._start_ns = log_time_ns
         self._end_ns = high
         if mcap.chunk_bytes >= self._chunk_size:
-            mcap.flush()
+            self._flush_chunk()
 
     def flush(self) -> None:
         """Close the open chunk now and hand it to the OS (e.g. when the run pauses).
@@ -620,20 +698,37 @@ class BagWriter:
         It is not fsynced: that protects against a killed process, not a power cut.
         """
         self._check_open()
-        self._mcap.flush()
+        self._flush_chunk()
 
     def close(self) -> None:
-        """Finish the MCAP (summary, indexes) and write the final metadata.yaml."""
+        """Finish the MCAP (summary, indexes), write the final metadata.yaml, unlock.
+
+        After a write failure (already raised) it only lets go of the files.
+        """
         if self._closed:
             return
         self._closed = True
+        if self._failed is not None:
+            return
         info = self._info()
-        self._mcap.flush()
-        self._mcap.add_metadata(ROSBAG2_RECORD, {"serialized_metadata": dump_bag_metadata(info)})
-        self._mcap.finish()
-        os.fsync(self._stream.fileno())
-        self._stream.close()
-        write_metadata_file(self.path, info)
+        try:
+            self._mcap.flush()
+            self._mcap.add_metadata(
+                ROSBAG2_RECORD, {"serialized_metadata": dump_bag_metadata(info)}
+            )
+            self._mcap.finish()
+            os.fsync(self._stream.fileno())
+            self._stream.close()
+        except OSError as exc:
+            self._fail(exc, doing="finish")
+        try:
+            write_metadata_file(self.path, info)
+        except OSError as exc:
+            msg = (
+                f"{self.path}: cannot write {METADATA_FILE}: {exc.strerror or exc} (the MCAP "
+                f"is complete; `huygens-rig repair {self.path}` rebuilds {METADATA_FILE})"
+            )
+            raise BagError(msg) from None
 
     def __enter__(self) -> BagWriter:
         return self
@@ -650,9 +745,35 @@ class BagWriter:
     # -- internals ----------------------------------------------------------------------
 
     def _check_open(self) -> None:
+        if self._failed is not None:
+            raise BagError(self._failed)
         if self._closed:
             msg = f"{self.path}: bag writer is closed"
             raise BagError(msg)
+
+    def _flush_chunk(self) -> None:
+        try:
+            self._mcap.flush()
+        except OSError as exc:
+            self._fail(exc)
+
+    def _fail(self, exc: OSError, *, doing: str = "write") -> None:
+        """Stop for good after an I/O error (disk full, say) and raise it as a BagError.
+
+        The file is closed at once, which releases the lock: what reached the disk is a
+        killed writer's bag, and repair can take it now.
+        """
+        self._failed = (
+            f"{self.path}: cannot {doing} the bag: {exc.strerror or exc}; what was written "
+            f"before can be recovered with `huygens-rig repair {self.path}`"
+        )
+        self._closed = True
+        self._mcap.close_spill()
+        try:
+            self._stream.close()
+        except OSError:
+            pass  # the buffered tail could not be written either; it is lost
+        raise BagError(self._failed) from None
 
     def _info(self) -> dict[str, Any]:
         return bag_metadata(

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import os
 import select
 import shutil
 import signal
+import struct
 import subprocess
 import sys
 import textwrap
@@ -15,7 +17,10 @@ from typing import Any
 
 import pytest
 import yaml
+from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
+from mcap.records import Chunk, Message
+from mcap.stream_reader import breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
@@ -182,8 +187,33 @@ def test_sigkill_while_writing_flat_out(tmp_path: Path) -> None:
     assert got == [triple(i) for i in range(len(got))]
 
 
-def _good_bag(path: Path, n: int) -> list[tuple[str, int, bytes]]:
-    with BagWriter(path, metadata={"seed": 9}, flush_every_ns=SEC) as w:
+def chunk_spans(mcap: Path) -> list[tuple[int, int]]:
+    """(offset, length) of every chunk record, in file order, from the file's summary."""
+    with open(mcap, "rb") as fh:
+        indexes = make_reader(fh).get_summary().chunk_indexes
+    return sorted((c.chunk_start_offset, c.chunk_length) for c in indexes)
+
+
+def chunk_messages(mcap: Path) -> list[list[tuple[str, int, bytes]]]:
+    """Each chunk's messages, in file order, decoded by mcap itself (not by our scan)."""
+    with open(mcap, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+        out = []
+        for offset, _ in chunk_spans(mcap):
+            fh.seek(offset + 9)
+            chunk = Chunk.read(ReadDataStream(fh))
+            out.append(
+                [
+                    (summary.channels[r.channel_id].topic, r.log_time, r.data)
+                    for r in breakup_chunk(chunk, validate_crc=True)
+                    if isinstance(r, Message)
+                ]
+            )
+    return out
+
+
+def _good_bag(path: Path, n: int, *, flush_ns: int = SEC) -> list[tuple[str, int, bytes]]:
+    with BagWriter(path, metadata={"seed": 9}, flush_every_ns=flush_ns) as w:
         for topic, msgtype in TOPICS:
             w.add_topic(topic, msgtype)
         for i in range(n):
@@ -208,38 +238,57 @@ def test_any_truncation_gives_a_valid_prefix(tmp_path: Path) -> None:
     assert recovered == sorted(recovered) and recovered[-1] == len(expected)
 
 
-def test_a_corrupt_chunk_stops_recovery_there(tmp_path: Path) -> None:
+def test_a_corrupt_chunk_costs_that_chunk_only(tmp_path: Path) -> None:
     expected = _good_bag(tmp_path / "bag", 600)
     mcap = tmp_path / "bag" / "bag_0.mcap"
-    with open(mcap, "rb") as fh:
-        chunks = make_reader(fh).get_summary().chunk_indexes
-    third = chunks[2]
+    lost = chunk_messages(mcap)[2]
+    third = chunk_spans(mcap)[2]
     data = bytearray(mcap.read_bytes())
-    data[third.chunk_start_offset + third.chunk_length - 10] ^= 0x55
+    data[third[0] + third[1] - 10] ^= 0x55
     mcap.write_bytes(bytes(data))
     report = repair(tmp_path / "bag")
-    assert report["chunks"] == 2 and "bad record" in report["stopped"]
-    got = [(tp, t, raw) for tp, _, t, raw in open_bag(tmp_path / "bag").messages()]
-    kept = sum(c.message_end_time < third.message_start_time for c in chunks)
-    assert kept == 2
-    assert got == expected[: len(got)]
-    assert got[-1][1] < third.message_start_time <= expected[len(got)][1]
+    got = read_all_three_ways(tmp_path / "bag")
+    assert got == [m for m in expected if m not in lost]
+    (dropped,) = report["dropped"]
+    assert dropped["chunks"] == 1 and dropped["messages"] == len(lost)
+    assert "chunk" in dropped["reason"] and report["messages_lost"] == len(lost)
 
 
-def test_repairing_a_good_bag_changes_nothing_readable(tmp_path: Path) -> None:
+def snapshot(directory: Path) -> dict[str, tuple[bytes, int]]:
+    """Every file of a directory: bytes and modification time."""
+    return {
+        p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in sorted(directory.iterdir())
+    }
+
+
+def test_a_good_bag_is_left_byte_identical(tmp_path: Path) -> None:
     expected = _good_bag(tmp_path / "ok", 300)
+    before = snapshot(tmp_path / "ok")
     report = repair(tmp_path / "ok")
-    assert report["complete"] is True and report["messages"] == 300
-    assert report["bytes_dropped"] == 0
+    assert snapshot(tmp_path / "ok") == before
+    assert report["action"] == "nothing to repair" and report["messages"] == 300
+    assert report["dropped"] == [] and report["kept"] == {} and report["bytes_dropped"] == 0
     assert read_all_three_ways(tmp_path / "ok") == expected
-    assert open_bag(tmp_path / "ok").metadata["seed"] == 9
+    # A repaired bag is a good bag: repairing it again changes nothing either.
+    os.truncate(tmp_path / "ok" / "ok_0.mcap", 5000)
+    assert repair(tmp_path / "ok")["action"] == "repaired"
+    again = snapshot(tmp_path / "ok")
+    assert repair(tmp_path / "ok")["action"] == "nothing to repair"
+    assert snapshot(tmp_path / "ok") == again
 
 
 def test_rebuilds_a_missing_metadata_yaml(tmp_path: Path) -> None:
     _good_bag(tmp_path / "nometa", 50)
+    mcap = (tmp_path / "nometa" / "nometa_0.mcap").read_bytes()
     (tmp_path / "nometa" / "metadata.yaml").unlink()
-    repair(tmp_path / "nometa")
+    action = repair(tmp_path / "nometa").get("action")
     assert open_bag(tmp_path / "nometa").topics["/clock"].count == 12
+    assert (tmp_path / "nometa" / "nometa_0.mcap").read_bytes() == mcap  # the MCAP was fine
+    assert action == "rebuilt metadata.yaml"
+    assert sorted(p.name for p in (tmp_path / "nometa").iterdir()) == [
+        "metadata.yaml",
+        "nometa_0.mcap",
+    ]
 
 
 def test_a_failed_repair_leaves_the_original_untouched(
@@ -254,7 +303,7 @@ def test_a_failed_repair_leaves_the_original_untouched(
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(writer_module.McapFileWriter, "finish", boom)
-    with pytest.raises(BagError, match="repair failed: No space left"):
+    with pytest.raises(BagError, match="repair failed, nothing changed: No space left"):
         repair(tmp_path / "b")
     assert (mcap.read_bytes(), (tmp_path / "b" / "metadata.yaml").read_bytes()) == before
     assert sorted(p.name for p in (tmp_path / "b").iterdir()) == ["b_0.mcap", "metadata.yaml"]
@@ -286,9 +335,226 @@ def test_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
     assert repair_main([str(tmp_path / "cli")]) == 0
     out = capsys.readouterr().out
     assert "80 messages on 4 topics" in out and "/wall/impacts" in out
+    assert "kept as" in out and (tmp_path / "cli" / "cli_0.mcap.orig").is_file()
     assert repair_main([str(tmp_path / "cli"), "--json"]) == 0
-    assert '"complete": true' in capsys.readouterr().out
+    assert json.loads(capsys.readouterr().out)["action"] == "nothing to repair"
     assert repair_main([str(tmp_path / "nothing")]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "does not exist" in err
     assert repair_main([]) == 2
+
+
+# -- damage: whatever is hit, every undamaged chunk survives, exactly ----------------------
+
+
+@pytest.fixture(scope="module")
+def many_chunks(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list, list]:
+    """A bag of 4000 messages in ~150 chunks (0.5 s each) and each chunk's messages."""
+    path = tmp_path_factory.mktemp("many") / "bag"
+    expected = _good_bag(path, 4000, flush_ns=SEC // 2)
+    chunks = chunk_messages(path / "bag_0.mcap")
+    assert len(chunks) > 100 and sum(map(len, chunks)) == len(expected)
+    return path, expected, chunks
+
+
+def _flip(data: bytearray, at: int, mask: int = 0x10) -> None:
+    data[at] ^= mask
+
+
+def _footer(data: bytearray) -> int:
+    return len(data) - 8 - 29
+
+
+def _summary_start(data: bytearray) -> int:
+    (start,) = struct.unpack_from("<Q", data, _footer(data) + 9)
+    return int(start)
+
+
+def _damage_chunk_data(data: bytearray, spans: list, k: int) -> None:
+    offset, length = spans[k]
+    _flip(data, offset + 9 + 40 + 4 + (length - 53) // 2)  # mid compressed data
+
+
+def _damage_chunk_length(data: bytearray, spans: list, k: int) -> None:
+    offset, _ = spans[k]
+    _flip(data, offset + 1, 0x04)  # the record's length field
+
+
+# name -> (damage, chunks lost): k = 40 unless said otherwise.
+DAMAGE = {
+    "one chunk's data": (lambda d, s: _damage_chunk_data(d, s, 40), {40}),
+    "two chunks' data": (
+        lambda d, s: (_damage_chunk_data(d, s, 40), _damage_chunk_data(d, s, 99)),
+        {40, 99},
+    ),
+    "the first and the last chunk": (
+        lambda d, s: (_damage_chunk_data(d, s, 0), _damage_chunk_data(d, s, len(s) - 1)),
+        {0, -1},
+    ),
+    "a chunk's length field": (lambda d, s: _damage_chunk_length(d, s, 40), {40}),
+    "a chunk's time range": (lambda d, s: _flip(d, s[40][0] + 9 + 8 + 4, 0x01), set()),
+    "a message index": (lambda d, s: _flip(d, s[40][0] + s[40][1] + 20), set()),
+    "the magic": (lambda d, s: _flip(d, 3), set()),
+    "the header's length": (lambda d, s: _flip(d, 9, 0x20), set()),
+    "the summary": (lambda d, s: _flip(d, _footer(d) - 100), set()),
+    "the footer": (lambda d, s: _flip(d, _footer(d) + 10), set()),
+    "the data end record": (lambda d, s: _flip(d, _summary_start(d) - 13, 0xFF), set()),
+}
+
+
+def _chunk_set(chunks: list, lost: set[int]) -> set[int]:
+    return {k % len(chunks) for k in lost}
+
+
+@pytest.mark.parametrize("what", list(DAMAGE))
+def test_damage_costs_only_the_damaged_chunks(
+    many_chunks: tuple[Path, list, list], tmp_path: Path, what: str
+) -> None:
+    path, expected, chunks = many_chunks
+    bag = tmp_path / "bag"
+    shutil.copytree(path, bag)
+    mcap = bag / "bag_0.mcap"
+    data = bytearray(mcap.read_bytes())
+    damage, lost = DAMAGE[what]
+    damage(data, chunk_spans(mcap))
+    mcap.write_bytes(bytes(data))
+    lost = _chunk_set(chunks, lost)
+    gone = {m for k in lost for m in chunks[k]}
+
+    report = repair(bag)
+    got = read_all_three_ways(bag)
+    assert got == [m for m in expected if m not in gone]
+    assert report["action"] == "repaired"
+    assert report["messages"] == len(got)
+    # What was dropped is listed, chunk by chunk, with counts and times when known.
+    with_data = [d for d in report["dropped"] if d["chunks"]]
+    assert len(with_data) == len(lost)
+    for d, k in zip(with_data, sorted(lost), strict=True):
+        times = [t for _, t, _ in chunks[k]]
+        assert d["messages"] == len(chunks[k])
+        assert (d["start_ns"], d["end_ns"]) == (min(times), max(times))
+    assert report["bytes_dropped"] == sum(d["bytes"][1] - d["bytes"][0] for d in report["dropped"])
+    # The original's bytes are kept; metadata.yaml agrees with the new MCAP.
+    assert (bag / "bag_0.mcap.orig").read_bytes() == bytes(data)
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["message_count"] == len(got) and info["custom_data"]["seed"] == "9"
+    assert open_bag(bag).metadata["seed"] == 9
+
+
+def test_truncated_mid_chunk_keeps_every_whole_chunk(
+    many_chunks: tuple[Path, list, list], tmp_path: Path
+) -> None:
+    path, expected, chunks = many_chunks
+    bag = tmp_path / "bag"
+    shutil.copytree(path, bag)
+    mcap = bag / "bag_0.mcap"
+    offset, length = chunk_spans(mcap)[70]
+    os.truncate(mcap, offset + length // 2)
+    report = repair(bag)
+    kept = [m for c in chunks[:70] for m in c]
+    assert read_all_three_ways(bag) == kept == expected[: len(kept)]
+    assert "dropped" in report, "repair does not say what it dropped"
+    (tail,) = report["dropped"]
+    assert tail["unfinished"] and tail["bytes"] == [offset, offset + length // 2]
+    assert tail["start_ns"] == chunks[70][0][1]  # the cut chunk's header still says when
+
+
+def test_a_bit_flip_anywhere_never_loses_more_than_its_chunk(
+    many_chunks: tuple[Path, list, list], tmp_path: Path
+) -> None:
+    """Flip single bits at spread offsets: never more than one chunk's messages go."""
+    path, expected, chunks = many_chunks
+    pristine = (path / "bag_0.mcap").read_bytes()
+    largest = max(map(len, chunks))
+    for n, at in enumerate(range(20, len(pristine), len(pristine) // 23)):
+        bag = tmp_path / f"b{n}"
+        shutil.copytree(path, bag)
+        data = bytearray(pristine)
+        _flip(data, at, 1 << (n % 8))
+        (bag / "bag_0.mcap").write_bytes(bytes(data))
+        try:
+            report = repair(bag)
+        except BagError as exc:  # the header's profile: a flip there makes it foreign
+            assert "profile" in str(exc) and (bag / "bag_0.mcap").read_bytes() == data
+            continue
+        got = read_all_three_ways(bag)
+        assert set(got) <= set(expected) and len(expected) - len(got) <= largest, at
+        assert report["messages"] == len(got)
+
+
+def _foreign_json_mcap(path: Path, *, profile: str) -> None:
+    from mcap.writer import Writer as McapWriter
+
+    with open(path, "wb") as fh:
+        writer = McapWriter(fh)
+        writer.start(profile=profile, library="another tool")
+        sid = writer.register_schema("pose", "jsonschema", b"{}")
+        cid = writer.register_channel("/pose", "json", sid)
+        for i in range(100):
+            writer.add_message(cid, log_time=i, data=b'{"x": %d}' % i, publish_time=i)
+        writer.finish()
+
+
+def test_refuses_what_is_not_a_huygens_ros_bag(tmp_path: Path) -> None:
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as RosbagsWriter
+    from rosbags.typesys import Stores, get_typestore
+    from std_msgs.msg import String
+
+    _foreign_json_mcap(tmp_path / "json.mcap", profile="")
+    _foreign_json_mcap(tmp_path / "json2.mcap", profile="ros2")
+    store = get_typestore(Stores.ROS2_KILTED)
+    with RosbagsWriter(tmp_path / "rb", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/s", "std_msgs/msg/String", typestore=store)
+        w.write(conn, 5, serialize_message(String(data="x")))
+    _good_bag(tmp_path / "ours", 200)
+    ours = tmp_path / "ours" / "ours_0.mcap"
+    data = bytearray(ours.read_bytes())
+    at = data.index(b"ros2")
+    data[at + 3] = ord("3")  # the header's profile: 'ros3'
+    ours.write_bytes(bytes(data))
+    cases = {
+        tmp_path / "json.mcap": "profile is ''",
+        tmp_path / "json2.mcap": "no huygens_ros metadata record",
+        tmp_path / "rb": "no huygens_ros metadata record",
+        tmp_path / "ours": "profile is 'ros3'",
+    }
+    for path, why in cases.items():
+        before = snapshot(path) if path.is_dir() else path.read_bytes()
+        with pytest.raises(BagError) as info:
+            repair(path)
+        assert why in str(info.value) and "nothing changed" in str(info.value)
+        assert (snapshot(path) if path.is_dir() else path.read_bytes()) == before
+        assert not list(tmp_path.glob("*.orig")) and not list(tmp_path.glob(".*"))
+
+
+def test_each_repair_keeps_its_original(tmp_path: Path) -> None:
+    _good_bag(tmp_path / "b", 500)
+    mcap = tmp_path / "b" / "b_0.mcap"
+    first = mcap.read_bytes()[:-200]
+    mcap.write_bytes(first)
+    meta = (tmp_path / "b" / "metadata.yaml").read_bytes()
+    report = repair(tmp_path / "b")
+    assert (tmp_path / "b" / "metadata.yaml.orig").read_bytes() == meta
+    assert report["kept"] == {
+        "b_0.mcap": str(mcap) + ".orig",
+        "metadata.yaml": str(tmp_path / "b" / "metadata.yaml.orig"),
+    }
+    second = mcap.read_bytes()[:-300]
+    mcap.write_bytes(second)
+    repair(tmp_path / "b")
+    assert Path(str(mcap) + ".orig").read_bytes() == first
+    assert Path(str(mcap) + ".orig.2").read_bytes() == second
+    assert open_bag(tmp_path / "b").message_count == 500
+
+
+def test_dry_run_changes_nothing(tmp_path: Path) -> None:
+    _good_bag(tmp_path / "d", 300)
+    os.truncate(tmp_path / "d" / "d_0.mcap", 4000)
+    before = snapshot(tmp_path / "d")
+    try:
+        report = repair(tmp_path / "d", dry_run=True)
+    finally:
+        assert snapshot(tmp_path / "d") == before
+    assert report["action"] == "would be repaired" and report["dropped"][0]["unfinished"]
