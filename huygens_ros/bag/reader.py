@@ -70,7 +70,7 @@ def _repair_hint(path: Path) -> str:
 def _unfinished(source: _Source) -> str:
     """Why a file has no summary: its writer is still at work, or it died."""
     if being_written(source.mcap):
-        return f"{source.bag}: still being recorded (its writer holds the lock); try again later"
+        return f"{source.bag}: still being recorded (another process holds its lock); try later"
     return f"{source.bag}: {_repair_hint(source.bag)}"
 
 

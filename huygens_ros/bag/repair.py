@@ -70,19 +70,24 @@ class _Plan:
 
 
 def _definitions(found: Scan) -> tuple[dict[int, Channel], dict[int, Schema]]:
-    """Channels (with schemas) of the data section, plus any only the summary defines."""
+    """Channels (with their schemas) the new file defines.
+
+    Those of the data section, but where a summary whose CRC holds defines an id, its
+    definition wins: records outside chunks carry no CRC of their own, so a damaged
+    topic name there would still parse.
+    """
     channels, known = dict(found.channels), dict(found.schemas)
     if found.summary is not None:
-        for cid, channel in found.summary.index.channels.items():
-            channels.setdefault(cid, channel)
-        for sid, schema in found.summary.index.schemas.items():
-            known.setdefault(sid, schema)
+        channels.update(found.summary.index.channels)
+        known.update(found.summary.index.schemas)
     channels = {cid: ch for cid, ch in channels.items() if ch.schema_id in known}
     used = {ch.schema_id for ch in channels.values()}
     return channels, {sid: sc for sid, sc in known.items() if sid in used}
 
 
 def _refusal(found: Scan, channels: dict[int, Channel], known: dict[int, Schema]) -> str | None:
+    if found.header is None and not (found.metadata or found.channels or found.chunks):
+        return "the MCAP holds no whole record (its writer died at once): nothing to recover"
     library = found.header.library if found.header is not None else ""
     if found.metadata_record(RUN_RECORD) is None and not library.startswith("huygens_ros/"):
         return "not a huygens_ros bag (no huygens_ros metadata record)"
@@ -419,8 +424,8 @@ def repair(path: str | os.PathLike[str], *, dry_run: bool = False) -> dict[str, 
         try:
             if not try_lock(fh):
                 msg = (
-                    f"{files.bag}: still being recorded (its writer holds the lock); "
-                    "stop the recording first; nothing changed"
+                    f"{files.bag}: still being recorded (another process holds its lock); "
+                    "let it finish first; nothing changed"
                 )
                 raise BagError(msg)
             size = os.fstat(fh.fileno()).st_size

@@ -394,6 +394,9 @@ DAMAGE = {
     "a chunk's length field": (lambda d, s: _damage_chunk_length(d, s, 40), {40}),
     "a chunk's time range": (lambda d, s: _flip(d, s[40][0] + 9 + 8 + 4, 0x01), set()),
     "a message index": (lambda d, s: _flip(d, s[40][0] + s[40][1] + 20), set()),
+    "a channel's topic name": (lambda d, s: _flip(d, d.index(b"/clock_1/motion") + 4), set()),
+    # The name is at byte 15 of the record (opcode, length, id, name length): hit byte 2.
+    "a schema's length": (lambda d, s: _flip(d, d.index(b"std_msgs/msg/Header") - 13), set()),
     "the magic": (lambda d, s: _flip(d, 3), set()),
     "the header's length": (lambda d, s: _flip(d, 9, 0x20), set()),
     "the summary": (lambda d, s: _flip(d, _footer(d) - 100), set()),
@@ -558,3 +561,13 @@ def test_dry_run_changes_nothing(tmp_path: Path) -> None:
     finally:
         assert snapshot(tmp_path / "d") == before
     assert report["action"] == "would be repaired" and report["dropped"][0]["unfinished"]
+
+
+def test_a_file_cut_before_its_first_record(tmp_path: Path) -> None:
+    _good_bag(tmp_path / "b", 10)
+    mcap = tmp_path / "b" / "b_0.mcap"
+    for cut in (8, 20):
+        os.truncate(mcap, cut)
+        with pytest.raises(BagError, match="no whole record.*nothing changed"):
+            repair(tmp_path / "b")
+        assert mcap.stat().st_size == cut
