@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 import struct
 import sys
 import tempfile
@@ -44,7 +45,7 @@ from mcap.records import (
 
 from huygens_ros import __version__
 from huygens_ros.bag import schemas
-from huygens_ros.bag.files import METADATA_FILE, lock_for_writing
+from huygens_ros.bag.files import METADATA_FILE, lock_for_writing, stat_path
 from huygens_ros.errors import BagError
 
 METADATA_VERSION = 9
@@ -530,18 +531,7 @@ class BagWriter:
         self._run_record, self._custom_data = encode_run_parameters(params)
 
         self.path = Path(path)
-        if self.path.exists():
-            if not self.path.is_dir():
-                msg = f"{self.path}: exists and is not a directory; not overwriting"
-                raise BagError(msg)
-            if any(self.path.iterdir()):
-                msg = f"{self.path}: directory exists and is not empty; not overwriting"
-                raise BagError(msg)
-        try:
-            self.path.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            msg = f"{self.path}: cannot create bag directory: {exc.strerror}"
-            raise BagError(msg) from None
+        self._check_target()
         self.file_name = f"{self.path.name}_0.mcap"
         self.mcap_path = self.path / self.file_name
 
@@ -743,6 +733,22 @@ class BagWriter:
         self.close()
 
     # -- internals ----------------------------------------------------------------------
+
+    def _check_target(self) -> None:
+        """The bag directory must be new or empty; it is created here."""
+        try:
+            st = stat_path(self.path)
+            if st is not None:
+                if not stat.S_ISDIR(st.st_mode):
+                    msg = f"{self.path}: exists and is not a directory; not overwriting"
+                    raise BagError(msg)
+                if any(self.path.iterdir()):
+                    msg = f"{self.path}: directory exists and is not empty; not overwriting"
+                    raise BagError(msg)
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            msg = f"{self.path}: cannot create bag directory: {exc.strerror}"
+            raise BagError(msg) from None
 
     def _check_open(self) -> None:
         if self._failed is not None:

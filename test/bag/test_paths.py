@@ -111,3 +111,14 @@ def test_metadata_yaml_that_is_a_directory_is_refused_before_anything_changes(
     assert sorted(p.name for p in bag.iterdir()) == ["bag_0.mcap", "metadata.yaml"]
     for command in COMMANDS:
         assert "metadata.yaml is a directory" in one_line(run_rig(command, str(bag))), command
+
+
+def test_the_writer_names_a_bad_target_in_one_line(tmp_path: Path) -> None:
+    (tmp_path / "notes.txt").write_text("x")
+    for path, words in (
+        (tmp_path / ("x" * 300), "File name too long"),
+        (tmp_path / "notes.txt" / "bag", "not a directory"),
+    ):
+        with pytest.raises(BagError, match=words) as info:
+            BagWriter(path, metadata={})
+        assert "\n" not in str(info.value) and str(path) in str(info.value)
