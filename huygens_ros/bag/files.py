@@ -216,7 +216,9 @@ def try_lock(fh: BinaryIO) -> bool:
     except BlockingIOError:
         return False
     except OSError as exc:
-        if exc.errno not in _NO_LOCKS:
+        # NFS emulates flock with fcntl locks, which refuse an exclusive lock on a
+        # read-only descriptor (EBADF): nothing can be told there, as without locks.
+        if exc.errno not in (*_NO_LOCKS, errno.EBADF):
             raise
     return True
 
