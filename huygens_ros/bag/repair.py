@@ -172,14 +172,29 @@ def _plan(files: BagFiles, found: Scan) -> _Plan:
         for cid, entries in chunk.index.items()
         if cid not in channels
     ) + sum(1 for m in found.loose if m.channel_id not in channels)
-    if _intact(found) and orphans == 0:
-        info = _recorded_info(found)
-        if info is not None and info.get("message_count") == found.messages:
-            fine = files.directory is None or files.info == info
-            action = NOTHING if fine else METADATA_ONLY
-            return _Plan(files, found, channels, known, 0, action, info)
     info = _new_info(files, found, channels, known)
+    if _intact(found) and orphans == 0:
+        recorded = _recorded_info(found)
+        if recorded is not None and _agrees(recorded, info):
+            fine = files.directory is None or files.info == recorded
+            action = NOTHING if fine else METADATA_ONLY
+            return _Plan(files, found, channels, known, 0, action, recorded)
+        found.notes.append("the MCAP's rosbag2 metadata record disagrees with its messages")
     return _Plan(files, found, channels, known, orphans, REPAIRED, info)
+
+
+# Fields of metadata.yaml that the messages and channels do not determine: the run
+# parameters (no second copy to check them against) and where the bag was recorded.
+_UNCHECKED = ("custom_data", "ros_distro")
+
+
+def _agrees(recorded: dict[str, Any], computed: dict[str, Any]) -> bool:
+    """Whether the rosbag2 record (no CRC of its own) describes the data found."""
+    return _checked(recorded) == _checked(computed)
+
+
+def _checked(info: dict[str, Any]) -> dict[str, Any]:
+    return {key: value for key, value in info.items() if key not in _UNCHECKED}
 
 
 def _topic_counts(found: Scan, channels: dict[int, Channel]) -> dict[int, int]:

@@ -397,6 +397,11 @@ DAMAGE = {
     "a channel's topic name": (lambda d, s: _flip(d, d.index(b"/clock_1/motion") + 4), set()),
     # The name is at byte 15 of the record (opcode, length, id, name length): hit byte 2.
     "a schema's length": (lambda d, s: _flip(d, d.index(b"std_msgs/msg/Header") - 13), set()),
+    # Metadata records have no CRC: a flipped letter in rosbag2's still parses.
+    "the rosbag2 metadata record": (
+        lambda d, s: _flip(d, d.index(b"namespace", d.index(b"serialized_metadata")), 0x02),
+        set(),
+    ),
     "the magic": (lambda d, s: _flip(d, 3), set()),
     "the header's length": (lambda d, s: _flip(d, 9, 0x20), set()),
     "the summary": (lambda d, s: _flip(d, _footer(d) - 100), set()),
