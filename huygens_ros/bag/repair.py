@@ -37,7 +37,7 @@ from mcap.records import Channel, Schema
 
 from huygens_ros.bag import schemas
 from huygens_ros.bag.files import BagFiles, locate, open_regular, try_lock
-from huygens_ros.bag.reader import _chunk_data, open_bag
+from huygens_ros.bag.reader import _chunk_data, _qos_from_channel, open_bag
 from huygens_ros.bag.scan import Chunk, Dropped, NotOurs, Scan, index_chunk, scan
 from huygens_ros.bag.writer import (
     DEFAULT_CHUNK_SIZE,
@@ -46,6 +46,7 @@ from huygens_ros.bag.writer import (
     McapFileWriter,
     bag_metadata,
     dump_bag_metadata,
+    qos_yaml,
 )
 from huygens_ros.errors import BagError
 
@@ -161,11 +162,72 @@ def _recorded_info(found: Scan) -> dict[str, Any] | None:
     return info if isinstance(info, dict) else None
 
 
+def _readable_qos(text: str, where: str) -> bool:
+    try:
+        _qos_from_channel({"offered_qos_profiles": text}, where=where)
+    except BagError:
+        return False
+    return True
+
+
+def _listed_qos(info: dict[str, Any] | None, topic: str) -> str | None:
+    """A topic's offered QoS as metadata.yaml lists it (its second copy), if readable."""
+    entries = info.get("topics_with_message_count") if info else None
+    for entry in entries if isinstance(entries, list) else []:
+        meta = entry.get("topic_metadata") if isinstance(entry, dict) else None
+        if isinstance(meta, dict) and meta.get("name") == topic:
+            try:
+                profiles = [schemas.normalize_qos(p) for p in meta["offered_qos_profiles"]]
+            except (BagError, KeyError, TypeError):
+                return None
+            return qos_yaml(profiles)
+    return None
+
+
+def _usable(
+    channels: dict[int, Channel], known: dict[int, Schema], files: BagFiles, found: Scan
+) -> dict[int, Channel]:
+    """The channels a reader will accept, mended where a second copy allows.
+
+    Damage that still parses can leave a channel a reader refuses: an unknown type
+    name (its messages are then dropped: nothing could decode them) or unreadable QoS
+    (taken from metadata.yaml, else the default profile).
+    """
+    out: dict[int, Channel] = {}
+    topics: set[str] = set()
+    for cid, channel in channels.items():
+        name = known[channel.schema_id].name
+        if not schemas.is_known(name) or channel.topic in topics:
+            why = "a second channel of" if channel.topic in topics else f"unknown type {name!r} on"
+            found.notes.append(f"channel {cid} is {why} {channel.topic!r}: its messages dropped")
+            continue
+        topics.add(channel.topic)
+        text = channel.metadata.get("offered_qos_profiles", "")
+        if not _readable_qos(text, channel.topic):
+            listed = _listed_qos(files.info, channel.topic)
+            source = "metadata.yaml's" if listed is not None else "the default profile"
+            found.notes.append(f"topic {channel.topic!r}: QoS unreadable; {source} used")
+            metadata = {
+                **channel.metadata,
+                "offered_qos_profiles": listed or qos_yaml([dict(schemas.DEFAULT_QOS)]),
+            }
+            channel = Channel(
+                id=cid,
+                topic=channel.topic,
+                message_encoding=channel.message_encoding,
+                metadata=metadata,
+                schema_id=channel.schema_id,
+            )
+        out[cid] = channel
+    return out
+
+
 def _plan(files: BagFiles, found: Scan) -> _Plan:
     channels, known = _definitions(found)
     problem = _refusal(found, channels, known)
     if problem is not None:
         raise BagError(f"{files.bag}: {problem}; nothing changed")
+    channels = _usable(channels, known, files, found)
     orphans = sum(
         len(entries) // 2
         for chunk in found.chunks
@@ -381,9 +443,11 @@ def _commit(plan: _Plan, mm: Any) -> dict[str, str]:
     kept: dict[str, str] = {}
     try:
         if plan.action == REPAIRED:
-            tmp = _tmp_name(files.mcap)
+            # Named *.mcap, so that it can be opened as a bag before it replaces one.
+            tmp = files.mcap.with_name(f".{files.mcap.stem}.repair-tmp.mcap")
             staged.append((tmp, files.mcap))
             _fsynced(tmp, lambda out: _write_mcap(plan, mm, out, directory))
+            _check_opens(tmp)
         meta = files.metadata_file
         if meta is not None:
             tmp = _tmp_name(meta)
@@ -393,12 +457,13 @@ def _commit(plan: _Plan, mm: Any) -> dict[str, str]:
         for _, target in staged:
             if os.path.lexists(target):
                 kept[target.name] = str(_keep(target))
-    except OSError as exc:
+    except (OSError, BagError) as exc:
         for tmp, _ in staged:
             tmp.unlink(missing_ok=True)
         for path in kept.values():
             Path(path).unlink(missing_ok=True)
-        msg = f"{files.bag}: repair failed, nothing changed: {exc.strerror or exc}"
+        why = exc.strerror or exc if isinstance(exc, OSError) else exc
+        msg = f"{files.bag}: repair failed, nothing changed: {why}"
         raise BagError(msg) from None
     except BaseException:
         for tmp, _ in staged:
@@ -408,6 +473,15 @@ def _commit(plan: _Plan, mm: Any) -> dict[str, str]:
         os.replace(tmp, target)
     _fsync_dir(directory)
     return kept
+
+
+def _check_opens(mcap: Path) -> None:
+    """The new file must be one every reader accepts before it replaces anything."""
+    try:
+        open_bag(mcap)
+    except BagError as exc:
+        msg = f"the repaired MCAP would not open ({str(exc).replace(str(mcap), 'it')})"
+        raise BagError(msg) from None
 
 
 def _fsync_dir(directory: Path) -> None:
@@ -462,7 +536,7 @@ def repair(path: str | os.PathLike[str], *, dry_run: bool = False) -> dict[str, 
         finally:
             mm.close()
     if kept:
-        open_bag(files.bag)  # the result must be a bag every reader accepts
+        open_bag(files.bag)  # with its metadata.yaml too
     return _report(plan, kept, dry_run=dry_run)
 
 

@@ -256,9 +256,7 @@ def test_a_corrupt_chunk_costs_that_chunk_only(tmp_path: Path) -> None:
 
 def snapshot(directory: Path) -> dict[str, tuple[bytes, int]]:
     """Every file of a directory: bytes and modification time."""
-    return {
-        p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in sorted(directory.iterdir())
-    }
+    return {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in sorted(directory.iterdir())}
 
 
 def test_a_good_bag_is_left_byte_identical(tmp_path: Path) -> None:
@@ -576,3 +574,17 @@ def test_a_file_cut_before_its_first_record(tmp_path: Path) -> None:
         with pytest.raises(BagError, match="no whole record.*nothing changed"):
             repair(tmp_path / "b")
         assert mcap.stat().st_size == cut
+
+
+def test_qos_damaged_in_every_copy_of_the_mcap_comes_from_metadata_yaml(tmp_path: Path) -> None:
+    expected = _good_bag(tmp_path / "q", 200)
+    qos = {t: info.qos for t, info in open_bag(tmp_path / "q").topics.items()}
+    mcap = tmp_path / "q" / "q_0.mcap"
+    # Channel records (data section and summary) and the rosbag2 record: all parse still.
+    mcap.write_bytes(
+        mcap.read_bytes().replace(b"liveliness_lease_duration", b"liveliness_lease_dubation")
+    )
+    report = repair(tmp_path / "q")
+    assert read_all_three_ways(tmp_path / "q") == expected
+    assert {t: info.qos for t, info in open_bag(tmp_path / "q").topics.items()} == qos
+    assert any("QoS unreadable; metadata.yaml's used" in note for note in report["notes"])
