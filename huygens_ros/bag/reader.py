@@ -64,14 +64,14 @@ class _Source:
 
 
 def _repair_hint(path: Path) -> str:
-    return f"truncated; run `huygens-rig repair {path}`"
+    return f"run `huygens-rig repair {path}`"
 
 
 def _unfinished(source: _Source) -> str:
     """Why a file has no summary: its writer is still at work, or it died."""
     if being_written(source.mcap):
         return f"{source.bag}: still being recorded (another process holds its lock); try later"
-    return f"{source.bag}: {_repair_hint(source.bag)}"
+    return f"{source.bag}: truncated; {_repair_hint(source.bag)}"
 
 
 def _locate(path: Path) -> _Source:

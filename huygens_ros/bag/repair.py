@@ -560,7 +560,11 @@ def _report(plan: _Plan, kept: dict[str, str], *, dry_run: bool) -> dict[str, An
         # The summary's count, when it survived, says exactly how many are gone.
         "messages_lost": None if stats is None else stats.message_count - messages,
         "bytes_dropped": sum(d.end - d.start for d in found.dropped),
-        "notes": ([found.summary_problem] if found.summary_problem else []) + found.notes,
+        "notes": [
+            *([plan.files.info_problem] if plan.files.info_problem else []),
+            *([found.summary_problem] if found.summary_problem else []),
+            *found.notes,
+        ],
         "complete": found.data_end is not None,
         "kept": kept,
     }
