@@ -469,8 +469,13 @@ def _commit(plan: _Plan, mm: Any) -> dict[str, str]:
         for tmp, _ in staged:
             tmp.unlink(missing_ok=True)
         raise
-    for tmp, target in staged:
-        os.replace(tmp, target)
+    try:
+        for tmp, target in staged:
+            os.replace(tmp, target)
+    except OSError as exc:  # a rename within one directory: hardly ever
+        originals = ", ".join(kept.values()) or "nothing"
+        msg = f"{files.bag}: repair failed while renaming ({exc.strerror}); originals: {originals}"
+        raise BagError(msg) from None
     _fsync_dir(directory)
     return kept
 
@@ -634,6 +639,8 @@ def _parser() -> argparse.ArgumentParser:
             "complete, valid bag is left untouched. Refuses bags still being recorded "
             "and files that are not huygens_ros bags."
         ),
+        epilog="exit status: 0 repaired (or nothing to repair), 1 refused or failed with "
+        "nothing changed, 2 bad arguments",
     )
     parser.add_argument("bag", help="rosbag2 directory (or .mcap file)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
