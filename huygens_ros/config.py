@@ -19,14 +19,15 @@ CLOCK_PARAMS = {
     "amplitude": float, "noise": float, "seed": int, "stop_at_period": int, "stop_mode": str,
     "coupling": list, "positions": list, "sound_speed": float, "peer_lease": float,
     "flow_lead": float, "startup_timeout": float, "use_sim_time": bool, "motion_every": int,
-    "quiet_time": float, "impact_promises": bool,
+    "quiet_time": float, "impact_promises": bool, "loss_timeout": float,
 }
 PHOTOGATE_PARAMS = {
     "gate": float, "timing_uncertainty": float, "resolution": float, "seed": int,
-    "peer_lease": float, "startup_timeout": float, "use_sim_time": bool,
+    "peer_lease": float, "startup_timeout": float, "use_sim_time": bool, "loss_timeout": float,
 }
 ANALYZER_PARAMS = {
     "window": int, "peer_lease": float, "flow_lead": float, "use_sim_time": bool,
+    "loss_timeout": float,
 }
 
 

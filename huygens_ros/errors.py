@@ -27,3 +27,7 @@ class SimulationError(HuygensError):
 
 class BagError(HuygensError):
     """A bag does not exist, is not a rosbag2 MCAP bag, is truncated or holds unknown types."""
+
+
+class ForeignMessageError(HuygensError):
+    """A message on the rig's topics that none of the run's nodes can have sent."""

@@ -161,8 +161,10 @@ def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: li
                 procs.start(exes[name], name, params, nice=0 if exes[name] == "clock" else 5,
                             env=(env or {}).get(name))
             code = _supervise(procs, watch, lambda: interrupted)
-            if not interrupted:
-                procs.wait_all(timeout=10.0)  # the others finish on their own after the run
+            if not interrupted and code == 0:
+                # The others finish on their own after a run; after a failure (a bad
+                # parameter) they would only wait for the one that is gone.
+                procs.wait_all(timeout=10.0)
         finally:
             procs.stop()
             for s, h in old.items():

@@ -19,6 +19,9 @@ DELAY = "/analyzer/delay"
 LOCKED = "/analyzer/locked"
 SUMMARY = "/analyzer/summary"
 ACK = "/analyzer/ack"
+# What the rig decided about its processes (a clock lost, or back after its loss), one
+# JSON object per message.  Recorded, and outside /analyzer/, so a replay hears it too.
+EVENTS = "/rig/events"
 
 # Deep enough for the analyzer's flow-control lead (about 70 periods in flight per
 # clock); reliable so that nothing the clocks publish is ever dropped.
@@ -27,6 +30,12 @@ DEPTH = 2000
 
 def lockstep(clock: str) -> str:
     return f"/{clock}/lockstep"
+
+
+def identity(clock: str) -> str:
+    """Latched: where the clock's process runs (host key, pid), for telling death from a
+    stall.  Never recorded: it names processes of one run, not the run."""
+    return f"/{clock}/identity"
 
 
 def motion(clock: str) -> str:
@@ -82,6 +91,7 @@ def graph_topics(clocks: list[str]) -> dict[str, str]:
         LOCKED: "std_msgs/msg/Bool",
         SUMMARY: "std_msgs/msg/String",
         ACK: "std_msgs/msg/Int64",
+        EVENTS: "std_msgs/msg/String",
     }
     for c in clocks:
         t[lockstep(c)] = "std_msgs/msg/Int64MultiArray"

@@ -33,7 +33,7 @@ from std_msgs.msg import (
 
 from huygens_ros import convert, topics
 from huygens_ros.analysis import Analyzer
-from huygens_ros.errors import ParameterError
+from huygens_ros.errors import ForeignMessageError, ParameterError
 from huygens_ros.lockstep import DONE, RETIRED, RUNNING, Status
 from huygens_ros.nodes.common import (
     RawTaps,
@@ -44,7 +44,11 @@ from huygens_ros.nodes.common import (
     run_node,
     spin,
 )
+from huygens_ros.nodes.watch import Watcher, foreign, went_back
+from huygens_ros.peers import LOSS_TIMEOUT, Verdict
 from huygens_ros.sequencer import CROSSING, Sequencer
+
+NOT_EXACT = 4  # exit code: the run ended, but it is not the exact model's (see "reason")
 
 
 class AnalyzerNode(Node):
@@ -62,12 +66,18 @@ class AnalyzerNode(Node):
         # only as dense as they were recorded, and the player is the only producer.
         self.photogate_paces = bool(param(self, "photogate_paces", True))
         lease = float(param(self, "peer_lease", 1.0))
+        loss_timeout = float(param(self, "loss_timeout", LOSS_TIMEOUT))
+        require("peer_lease", lease, lease > 0.0, "> 0 s")
+        require("loss_timeout", loss_timeout, loss_timeout > 0.0, "> 0 s")
         self.lead = float(param(self, "flow_lead", 100.0))
         self.run_info = str(param(self, "run_info", "{}"))
         predictions = _json_param("predictions", str(param(self, "predictions", "{}")))
         _json_param("run_info", self.run_info)
         # Playback: the messages the player will send, topic by topic ({} when live).
         self.expect = _json_param("expect_counts", str(param(self, "expect_counts", "{}")))
+        # In playback the bag's /rig/events say who was lost, where: the player's writers
+        # are not the clocks, and their silence means nothing.
+        self.playback = bool(self.expect)
         self.analysis = Analyzer(self.names, window=self.window, predictions=predictions)
         self.bag = None
         self.counts: dict[str, int] = {}
@@ -92,6 +102,13 @@ class AnalyzerNode(Node):
                 self._lazy_publisher(topics.delay(name), data)
         self.status: list[Status | None] = [None] * n
         self.lost = [False] * n
+        self.untrusted: list[str] = []  # why the run is not the exact model's, in order
+        self.revived = False
+        self.last_impact = [-1] * n  # ns
+        self.last_crossing = [-1] * n
+        self.watcher = None if self.playback else Watcher(
+            self, self.names, me=None, lease=lease, loss_timeout=loss_timeout,
+            done=self._done, on_revived=self._revived)
         self.impacts = [0] * n
         self.motion = [0] * n
         self.motion_t = [0.0] * n
@@ -105,9 +122,13 @@ class AnalyzerNode(Node):
         self.taps.add(Header, topics.CROSSINGS, self.on_crossing, data)
         self.taps.add(Clock, topics.CLOCK, self.on_clock, topics.clock_qos())
         for k, name in enumerate(self.names):
+            events = None if self.watcher is None else SubscriptionEventCallbacks(
+                liveliness=self.watcher.liveliness(k))
             self.taps.add(Int64MultiArray, topics.lockstep(name), self._status_cb(k), status,
-                          events=SubscriptionEventCallbacks(liveliness=self._lost_cb(k)))
+                          events=events)
             self.taps.add(Float64MultiArray, topics.motion(name), self._motion_cb(k), data)
+        if self.playback:
+            self.taps.add(String, topics.EVENTS, self.on_event, data)
         # The gate's progress releases crossings, so a stop that came before it (a status
         # already here) must be in the sequencer first.
         self.taps.add(Int64MultiArray, topics.PHOTOGATE_STATUS, self.on_gate, status, last=True)
@@ -152,20 +173,32 @@ class AnalyzerNode(Node):
             self.bag.write(topic, t_ns, serialize_message(msg))
 
     # -- inputs -----------------------------------------------------------------------------
+    def _sender(self, topic: str, name: str, stamp: int, last: list[int]) -> int:
+        """Which clock a stamped message is of; a stranger's is refused, not analysed."""
+        if name not in self.names:
+            raise ForeignMessageError(
+                foreign(self, topic, f"frame_id '{name}' is not a clock of this run"))
+        k = self.names.index(name)
+        if stamp < last[k]:
+            raise ForeignMessageError(foreign(self, topic, went_back(name, stamp, last[k])))
+        last[k] = stamp
+        return k
+
     def on_impact(self, raw: bytes) -> None:
         name, stamp = convert.parse_header_cdr(raw)
+        k = self._sender(topics.IMPACTS, name, stamp, self.last_impact)
         self._write(topics.IMPACTS, stamp, raw)
-        if name in self.names:
-            self.impacts[self.names.index(name)] += 1
-            self.analysis.add_impact(name, stamp / 1e9)
+        self._heard(k, "an impact of it arrived after the loss")
+        self.impacts[k] += 1
+        self.analysis.add_impact(name, stamp / 1e9)
 
     def on_crossing(self, raw: bytes) -> None:
         name, stamp = convert.parse_header_cdr(raw)
+        k = self._sender(topics.CROSSINGS, name, stamp, self.last_crossing)
         self._write(topics.CROSSINGS, stamp, raw)
         self.crossings += 1
-        if name in self.names:
-            self.order.crossing(self.names.index(name), stamp / 1e9)
-            self._advance()
+        self.order.crossing(k, stamp / 1e9)
+        self._advance()
 
     def _advance(self) -> None:
         for t, kind, k, how in self.order.ready():
@@ -202,6 +235,7 @@ class AnalyzerNode(Node):
 
         def cb(raw: bytes) -> None:
             s = convert.parse_status_cdr(raw, n)
+            self._heard(k, "a status of it arrived after the loss")
             before = self.status[k]
             self.status[k] = s
             self._write(topics.lockstep(self.names[k]), s.time, raw)
@@ -211,19 +245,65 @@ class AnalyzerNode(Node):
 
         return cb
 
-    def _lost_cb(self, k: int):  # noqa: ANN202
-        def cb(info) -> None:  # noqa: ANN001
-            s = self.status[k]
-            if info.alive_count == 0 and not self.lost[k] and (s is None or s.state != DONE):
-                self.lost[k] = True
-                self.get_logger().warning(f"lost {self.names[k]} at t = {self.motion_t[k]:.3f} s")
-                self.order.stop(k, self.motion_t[k], "lost")
-                self._advance()
+    # -- trust: losses, and clocks that come back after one ------------------------------
+    def _done(self, k: int) -> bool:
+        s = self.status[k]
+        return s is not None and s.state == DONE
 
-        return cb
+    def _heard(self, k: int, how: str) -> None:
+        if self.lost[k] and self.watcher is not None:
+            self.watcher.alive(k, how)
+
+    def watch_peers(self) -> None:
+        if self.watcher is None:
+            return
+        for v in self.watcher.check(lambda: self.taps.take()):
+            # Where its record ends: its last motion or impact, all of which are in (a
+            # dead process sends nothing more, and the queues were emptied first).
+            t = max(self.motion_t[v.peer], self.last_impact[v.peer] / 1e9)
+            self._lose(v.peer, t, v.why)
+            self._event({"event": "lost", "clock": self.names[v.peer], "t": t, "why": v.why},
+                        t)
+
+    def _lose(self, k: int, t: float, why: str) -> None:
+        self.lost[k] = True
+        self.untrusted.append(f"{self.names[k]} lost at t = {t:.3f} s: {why}")
+        self.get_logger().warning(f"lost {self.names[k]} at t = {t:.3f} s ({why})")
+        self.order.stop(k, t, "lost")
+        self._advance()
+
+    def _revived(self, v: Verdict) -> None:
+        self.revived = True
+        self.untrusted.append(v.why)
+        self._event({"event": "revived", "clock": self.names[v.peer], "why": v.why},
+                    max(self.motion_t))
+
+    def _event(self, event: dict, t: float) -> None:
+        # Logged just after t: a replay hands it over after everything stamped up to t.
+        self._publish(topics.EVENTS, convert.string_msg(json.dumps(event)),
+                      convert.ns_ceil(t) + 1)
+
+    def on_event(self, raw: bytes) -> None:
+        """Playback: the live analyzer's verdicts, at the same place in the stream."""
+        msg = deserialize_message(raw, String)
+        self.counts[topics.EVENTS] = self.counts.get(topics.EVENTS, 0) + 1
+        try:
+            event = json.loads(msg.data)
+            k = self.names.index(event["clock"])
+            kind, why = event["event"], str(event["why"])
+        except (ValueError, KeyError, TypeError):
+            raise ForeignMessageError(
+                foreign(self, topics.EVENTS, f"not a rig event: {msg.data[:60]!r}")) from None
+        if kind == "lost" and not self.lost[k]:
+            self._lose(k, float(event["t"]), why)
+        elif kind == "revived":
+            self.revived = True
+            self.untrusted.append(why)
+            self.get_logger().error(f"{why}: this run is not exact")
 
     def _motion_cb(self, k: int):  # noqa: ANN202
         def cb(raw: bytes) -> None:
+            self._heard(k, "its motion arrived after the loss")
             self.motion[k] += 1
             self.motion_t[k] = convert.parse_motion_end_cdr(raw)
             self._moved = True
@@ -289,7 +369,12 @@ class AnalyzerNode(Node):
         """The summary: published, printed, written (atomically) where asked."""
         self.reported = True
         summary = self.analysis.summary()
-        summary["complete"] = complete  # False: interrupted before the run's end
+        # complete False: interrupted before the run's end, or a lost clock came back (its
+        # impacts after the loss were heard by no one).  exact False: some clock's events
+        # were not all taken into account by the others; "reason" says which and why.
+        summary["complete"] = complete and not self.revived
+        summary["exact"] = not self.untrusted
+        summary["reason"] = "; ".join(self.untrusted) or None
         summary["run"] = json.loads(self.run_info)
         # Protocol chatter (statuses, acks) depends on timing; the physics' topics do not.
         summary["messages"] = {t: c for t, c in sorted(self.counts.items())
@@ -339,6 +424,7 @@ def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
         now = time.monotonic()
         if not got or now >= events_due:
             spin(executor, node, 0.0 if got else 0.001)
+            node.watch_peers()
             events_due = now + 0.01
         if not got:
             node.taps.wait(0.005)
@@ -353,8 +439,11 @@ def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
             idle_since = None
         node.tick()
     node.taps.take()  # a tick that overtook the last status on the wire still counts
-    node.finish()
+    summary = node.finish()
     flush_publishers(node.pubs.values(), seconds=1.0)
+    if not summary["exact"]:
+        node.get_logger().error(f"this run is not the exact model's: {summary['reason']}")
+        return NOT_EXACT
     return 0
 
 

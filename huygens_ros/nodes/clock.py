@@ -11,7 +11,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, Header, Int64, Int64MultiArray
 
 from huygens_ros import convert, topics
-from huygens_ros.errors import ParameterError
+from huygens_ros.errors import ForeignMessageError, ParameterError
 from huygens_ros.lockstep import DONE, ClockProcess, check_delays
 from huygens_ros.nodes.common import (
     clock_names,
@@ -22,7 +22,9 @@ from huygens_ros.nodes.common import (
     run_node,
     spin,
 )
+from huygens_ros.nodes.watch import Watcher, foreign, publish_identity, went_back
 from huygens_ros.params import SOUND_SPEED_ALUMINIUM, ClockParams
+from huygens_ros.peers import LOSS_TIMEOUT
 from huygens_ros.pendulum import INF
 
 
@@ -54,6 +56,7 @@ class ClockNode(Node):
         self.rate = float(param(self, "rate", 0.0))
         self.lead = float(param(self, "flow_lead", 100.0))
         lease = float(param(self, "peer_lease", 1.0))
+        loss_timeout = float(param(self, "loss_timeout", LOSS_TIMEOUT))
         self.startup_timeout = float(param(self, "startup_timeout", 30.0))
         self.quiet = float(param(self, "quiet_time", 0.002))
         implicit = bool(param(self, "impact_promises", True))
@@ -67,6 +70,7 @@ class ClockNode(Node):
         require("periods", self.periods, self.periods >= 0, "an integer >= 0 (0 = run on)")
         require("rate", self.rate, self.rate >= 0.0, ">= 0 (0 = as fast as possible)")
         require("peer_lease", lease, lease > 0.0, "> 0 s")
+        require("loss_timeout", loss_timeout, loss_timeout > 0.0, "> 0 s")
         require("quiet_time", self.quiet, 0.0 < self.quiet <= 1.0, "in (0, 1] s")
         require("sound_speed", sound, sound > 0.0, "> 0 m/s")
         if coupling != [0.0]:
@@ -90,6 +94,10 @@ class ClockNode(Node):
         )
 
         me = self.names[self.me]
+        self.pub_identity = publish_identity(self, me)
+        self.watcher = Watcher(self, self.names, me=self.me, lease=lease,
+                               loss_timeout=loss_timeout, done=self._peer_done)
+        self.last_stamp = [-1] * n
         data, status = topics.data_qos(), topics.status_qos(lease)
         self.pub_impact = self.create_publisher(Header, topics.IMPACTS, data)
         self.pub_status = self.create_publisher(Int64MultiArray, topics.lockstep(me), status)
@@ -108,8 +116,9 @@ class ClockNode(Node):
             if j == self.me:
                 continue
             self.create_subscription(
-                Int64MultiArray, topics.lockstep(name), self._status_cb(), status, raw=True,
-                event_callbacks=SubscriptionEventCallbacks(liveliness=self._liveliness_cb(j)),
+                Int64MultiArray, topics.lockstep(name), self._status_cb(j), status, raw=True,
+                event_callbacks=SubscriptionEventCallbacks(
+                    liveliness=self.watcher.liveliness(j)),
             )
         self.ack = -INF if with_analyzer else INF
         if with_analyzer:
@@ -122,28 +131,48 @@ class ClockNode(Node):
     def on_impact(self, raw: bytes) -> None:
         self.callbacks += 1
         name, stamp = convert.parse_header_cdr(raw)
-        if name in self.names:
-            self.proc.on_impact(self.names.index(name), stamp)
+        if name not in self.names:
+            raise ForeignMessageError(foreign(
+                self, topics.IMPACTS, f"frame_id '{name}' is not a clock of this run"))
+        j = self.names.index(name)
+        if j == self.me:
+            return  # our own, heard back
+        if stamp < self.last_stamp[j]:
+            raise ForeignMessageError(
+                foreign(self, topics.IMPACTS, went_back(name, stamp, self.last_stamp[j])))
+        self.last_stamp[j] = stamp
+        if self.proc.gone[j]:
+            self.watcher.alive(j, "an impact of it arrived after the loss")
+        self.proc.on_impact(j, stamp)
 
-    def _status_cb(self):  # noqa: ANN202
+    def _status_cb(self, j: int):  # noqa: ANN202
         n = len(self.names)
 
         def cb(raw: bytes) -> None:
             self.callbacks += 1
+            if self.proc.gone[j]:
+                self.watcher.alive(j, "a status of it arrived after the loss")
             self.proc.on_status(convert.parse_status_cdr(raw, n))
 
         return cb
 
-    def _liveliness_cb(self, j: int):  # noqa: ANN202
-        def cb(info) -> None:  # noqa: ANN001
-            s = self.proc.status[j]
-            if info.alive_count == 0 and s is not None and s.state != DONE:
-                if not self.proc.gone[j]:
-                    self.get_logger().warning(
-                        f"lost {self.names[j]} at t = {self.proc.pendulum.t:.3f} s: running on")
-                self.proc.on_lost(j)
+    def _peer_done(self, j: int) -> bool:
+        s = self.proc.status[j]
+        return s is not None and s.state == DONE
 
-        return cb
+    def watch_peers(self, executor) -> None:  # noqa: ANN001
+        """Run on without a peer only once it is known dead (see peers)."""
+        def drain() -> None:
+            for _ in range(100000):
+                before = self.callbacks
+                executor.spin_once(timeout_sec=0.0)
+                if self.callbacks == before:
+                    return
+
+        for v in self.watcher.check(drain):
+            self.get_logger().warning(
+                f"lost {v.why} at t = {self.proc.pendulum.t:.3f} s: running on without it")
+            self.proc.on_lost(v.peer)
 
     def on_ack(self, msg: Int64) -> None:
         self.callbacks += 1
@@ -203,6 +232,7 @@ def loop(node: ClockNode, executor) -> int:  # noqa: ANN001
     quiet = False
     while not node.proc.done:
         before = node.callbacks
+        node.watch_peers(executor)
         node.work(node.horizon(wall_start), quiet=quiet)
         if node.proc.done:
             break

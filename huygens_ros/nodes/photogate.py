@@ -8,18 +8,21 @@ millisecond range), rounded to the board's `resolution` if one is given.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 
 import numpy as np
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray, Header, Int64MultiArray
+from std_msgs.msg import Float64MultiArray, Header, Int64MultiArray, String
 
 from huygens_ros import convert, topics
 from huygens_ros.lockstep import DONE, RUNNING, Status
 from huygens_ros.motion import rising_crossings
 from huygens_ros.nodes.common import clock_names, flush_publishers, param, require, run_node, spin
+from huygens_ros.nodes.watch import Watcher
+from huygens_ros.peers import LOSS_TIMEOUT
 
 RUNNING_GATE, DONE_GATE = 0, 2
 
@@ -34,12 +37,15 @@ class PhotogateNode(Node):
         self.resolution = float(param(self, "resolution", 0.0))
         seed = int(param(self, "seed", 0))
         lease = float(param(self, "peer_lease", 1.0))
+        loss_timeout = float(param(self, "loss_timeout", LOSS_TIMEOUT))
         self.with_analyzer = bool(param(self, "with_analyzer", False))
         self.startup_timeout = float(param(self, "startup_timeout", 30.0))
         require("gate", self.gate, math.isfinite(self.gate), "a finite position (normalised q)")
         require("timing_uncertainty", self.sigma, self.sigma >= 0.0, ">= 0 s (0 = exact times)")
         require("resolution", self.resolution, self.resolution >= 0.0, ">= 0 s (0 = none)")
         require("seed", seed, seed >= 0, "an integer >= 0")
+        require("peer_lease", lease, lease > 0.0, "> 0 s")
+        require("loss_timeout", loss_timeout, loss_timeout > 0.0, "> 0 s")
         self.names = clock_names(n)
         # One stream per gate, so a clock's timestamps never depend on the other's traffic.
         self.rngs = [np.random.default_rng([seed, k, 0x6A7E]) for k in range(n)]
@@ -53,13 +59,21 @@ class PhotogateNode(Node):
             Int64MultiArray, topics.PHOTOGATE_STATUS, topics.status_qos(lease))
         self._queue: list[tuple[int, Header]] = []
         self.sent = [0] * n
+        # With an analyzer, its word on a loss is the one that counts: its stop must be in
+        # before this gate's progress passes the lost clock, live as in playback.
+        self.watcher = None if self.with_analyzer else Watcher(
+            self, self.names, me=None, lease=lease, loss_timeout=loss_timeout,
+            done=self._done)
+        if self.with_analyzer:
+            self.create_subscription(String, topics.EVENTS, self.on_event, topics.data_qos())
         for k, name in enumerate(self.names):
             self.create_subscription(Float64MultiArray, topics.motion(name), self._motion_cb(k),
                                      topics.data_qos())
+            events = None if self.watcher is None else SubscriptionEventCallbacks(
+                liveliness=self.watcher.liveliness(k))
             self.create_subscription(
                 Int64MultiArray, topics.lockstep(name), self._status_cb(k),
-                topics.status_qos(lease), raw=True,
-                event_callbacks=SubscriptionEventCallbacks(liveliness=self._lost_cb(k)))
+                topics.status_qos(lease), raw=True, event_callbacks=events)
         self.done = False
         self._next_report = 0.0
 
@@ -89,13 +103,26 @@ class PhotogateNode(Node):
 
         return cb
 
-    def _lost_cb(self, k: int):  # noqa: ANN202
-        def cb(info) -> None:  # noqa: ANN001
-            s = self.status[k]
-            if info.alive_count == 0 and (s is None or s.state != DONE):
-                self.lost[k] = True
+    def _done(self, k: int) -> bool:
+        s = self.status[k]
+        return s is not None and s.state == DONE
 
-        return cb
+    def on_event(self, msg: String) -> None:
+        try:
+            event = json.loads(msg.data)
+            k = self.names.index(event["clock"])
+        except (ValueError, KeyError, TypeError):
+            return  # the analyzer refuses strangers; the gate only needs its own verdicts
+        if event.get("event") == "lost":
+            self.lost[k] = True
+
+    def watch_peers(self, executor) -> None:  # noqa: ANN001
+        if self.watcher is None:
+            return
+        for v in self.watcher.check(lambda: [executor.spin_once(timeout_sec=0.0)
+                                             for _ in range(64)]):
+            self.get_logger().warning(f"lost {v.why}")
+            self.lost[v.peer] = True
 
     def flush(self) -> None:
         if self._queue and (not self.with_analyzer or self.pub.get_subscription_count() > 0):
@@ -128,6 +155,7 @@ class PhotogateNode(Node):
 def loop(node: PhotogateNode, executor) -> int:  # noqa: ANN001
     while not node.finished():
         spin(executor, node, 0.05)
+        node.watch_peers(executor)
         node.flush()
         now = time.monotonic()
         if now >= node._next_report:

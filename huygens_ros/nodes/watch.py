@@ -1,0 +1,110 @@
+"""A node's watch on its peer clocks: identities, liveliness, and when a silence is death.
+
+The policy is :class:`huygens_ros.peers.PeerWatch`; this only moves ROS events to it and
+says its verdicts in the node's log, one line each.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from huygens_ros import topics
+from huygens_ros.peers import SUSPECT, Identity, PeerWatch, Verdict, own_identity
+
+
+def publish_identity(node: Node, name: str) -> object:
+    """Latched, so a watcher that joins late still learns where this process runs."""
+    pub = node.create_publisher(String, topics.identity(name), topics.latched_qos())
+    pub.publish(String(data=own_identity().to_json()))
+    return pub
+
+
+class Watcher:
+    """Watches `names` (all but `me`); `done(k)`: k said it finished, its silence is due."""
+
+    def __init__(self, node: Node, names: Sequence[str], *, me: int | None, lease: float,
+                 loss_timeout: float, done: Callable[[int], bool],
+                 on_revived: Callable[[Verdict], None] | None = None) -> None:
+        self.node = node
+        self.names = list(names)
+        self.watch = PeerWatch(names, me=me, loss_timeout=loss_timeout, lease=lease)
+        self.done = done
+        self.on_revived = on_revived
+        self._subs = [node.create_subscription(String, topics.identity(name),
+                                               self._identity_cb(k), topics.latched_qos())
+                      for k, name in enumerate(self.names) if k != me]
+
+    def _identity_cb(self, k: int):  # noqa: ANN202
+        def cb(msg: String) -> None:
+            self.watch.identity(k, Identity.from_json(msg.data))
+
+        return cb
+
+    def liveliness(self, k: int):  # noqa: ANN202
+        """The liveliness callback of peer k's status subscription."""
+        def cb(info) -> None:  # noqa: ANN001
+            if info.alive_count == 0:
+                if not self.done(k):
+                    self.watch.lapsed(k, time.monotonic())
+            elif info.alive_count_change > 0:
+                self.alive(k, "its liveliness came back")
+
+        return cb
+
+    def alive(self, k: int, how: str) -> None:
+        """Evidence that k lives (a lost peer's message counts only after the loss)."""
+        v = self.watch.alive(k, time.monotonic(), how)
+        if v is None:
+            return
+        log = self.node.get_logger()
+        if v.kind == "revived":
+            log.error(f"{v.why}: this run is not exact")
+            if self.on_revived is not None:
+                self.on_revived(v)
+        else:
+            log.info(v.why)
+
+    def lost(self, k: int) -> bool:
+        return self.watch.lost(k)
+
+    def check(self, drain: Callable[[], None]) -> list[Verdict]:
+        """Judge the suspects; returns the peers now declared lost.
+
+        Before a loss is declared, whatever has arrived is handed over first (`drain`): a
+        finished peer's last status, or its last messages, may still wait in a queue, and a
+        message from it taken after the loss must mean it lives.
+        """
+        lost = []
+        for v in self.watch.check(time.monotonic()):
+            if v.kind == "waiting":
+                self.node.get_logger().warning(v.why)
+                continue
+            drain()
+            k = v.peer
+            if self.done(k):
+                self.watch.finished(k)
+            elif self.watch.state[k] == SUSPECT:
+                self.watch.declare(k)
+                lost.append(v)
+        return lost
+
+    def destroy(self) -> None:
+        for s in self._subs:
+            self.node.destroy_subscription(s)
+        self._subs.clear()
+
+
+def foreign(node: Node, topic: str, what: str) -> str:
+    """One line naming the topic, what no node of this run can have sent, and who
+    publishes there (the stranger among them)."""
+    infos = node.get_publishers_info_by_topic(topic)
+    names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+    return f"foreign message on {topic}: {what}; its publishers: {', '.join(names) or 'gone'}"
+
+
+def went_back(name: str, stamp: int, last: int) -> str:
+    return f"{name}'s stamps went back in time ({stamp} ns after {last} ns)"
