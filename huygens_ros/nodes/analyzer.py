@@ -91,6 +91,7 @@ class AnalyzerNode(Node):
             topics.LOCKED: self.create_publisher(Bool, topics.LOCKED, topics.latched_qos()),
             topics.SUMMARY: self.create_publisher(String, topics.SUMMARY, topics.latched_qos()),
             topics.ACK: self.create_publisher(Int64, topics.ACK, topics.latched_qos()),
+            topics.EVENTS: self.create_publisher(String, topics.EVENTS, data),
         }
         # Per-period outputs go on the wire only while someone listens (as image_transport
         # does; the matched event says when): three publishes a period are a sixth of the

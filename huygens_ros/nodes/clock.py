@@ -98,6 +98,7 @@ class ClockNode(Node):
         self.watcher = Watcher(self, self.names, me=self.me, lease=lease,
                                loss_timeout=loss_timeout, done=self._peer_done)
         self.last_stamp = [-1] * n
+        self.refused: str | None = None  # a stranger's message, refused
         data, status = topics.data_qos(), topics.status_qos(lease)
         self.pub_impact = self.create_publisher(Header, topics.IMPACTS, data)
         self.pub_status = self.create_publisher(Int64MultiArray, topics.lockstep(me), status)
@@ -132,18 +133,23 @@ class ClockNode(Node):
         self.callbacks += 1
         name, stamp = convert.parse_header_cdr(raw)
         if name not in self.names:
-            raise ForeignMessageError(foreign(
-                self, topics.IMPACTS, f"frame_id '{name}' is not a clock of this run"))
+            self._refuse(f"frame_id '{name}' is not a clock of this run")
+            return
         j = self.names.index(name)
         if j == self.me:
             return  # our own, heard back
         if stamp < self.last_stamp[j]:
-            raise ForeignMessageError(
-                foreign(self, topics.IMPACTS, went_back(name, stamp, self.last_stamp[j])))
+            self._refuse(went_back(name, stamp, self.last_stamp[j]))
+            return
         self.last_stamp[j] = stamp
         if self.proc.gone[j]:
             self.watcher.alive(j, "an impact of it arrived after the loss")
         self.proc.on_impact(j, stamp)
+
+    def _refuse(self, what: str) -> None:
+        # Raised by the loop, not here: the executor would print a traceback of its own.
+        if self.refused is None:
+            self.refused = foreign(self, topics.IMPACTS, what)
 
     def _status_cb(self, j: int):  # noqa: ANN202
         n = len(self.names)
@@ -233,6 +239,8 @@ def loop(node: ClockNode, executor) -> int:  # noqa: ANN001
     while not node.proc.done:
         before = node.callbacks
         node.watch_peers(executor)
+        if node.refused is not None:
+            raise ForeignMessageError(node.refused)
         node.work(node.horizon(wall_start), quiet=quiet)
         if node.proc.done:
             break

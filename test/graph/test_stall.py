@@ -1,0 +1,170 @@
+"""Trust: a stalled process is waited for, a dead one is lost, a loss that was not a death
+is never passed off as an exact run; strangers on the domain are refused."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+from conftest import BIN, Observer, env, pair_config, wait_for, write_config
+from test_rig import bag_impacts, core_impacts
+
+from huygens_ros import config, convert, topics
+from huygens_ros.processes import Processes
+from huygens_ros.rig import parser, plan
+from huygens_ros.ros_env import DomainLease, ros_defaults
+
+EPS = 1.5e-4
+PERIODS = 1500
+
+
+def paced_run(rigs, tmp_path: Path, *extra: str):  # noqa: ANN001, ANN201
+    """A recorded run paced at 200x real time (~10 s), and an observer of its impacts."""
+    cfg = pair_config(tmp_path / "c.yaml", EPS)
+    rig = rigs("run", "--config", str(cfg), "--periods", str(PERIODS), "--rate", "200",
+               "--record", str(tmp_path / "bag"), "--summary", str(tmp_path / "s.json"), *extra)
+    wait_for(lambda: rig.domain is not None, 20, "the rig to announce its domain")
+    obs = Observer(rig.domain)
+    wait_for(lambda: obs.count("clock_2") >= 200, 60, "clock_2 knocking")
+    return rig, obs
+
+
+def stall(pid: int, seconds: float, *, noticed=None) -> None:  # noqa: ANN001
+    """SIGSTOP for `seconds` (the stall under test), SIGCONT even if the check fails."""
+    os.kill(pid, signal.SIGSTOP)
+    t0 = time.monotonic()
+    try:
+        if noticed is not None:
+            noticed()
+        wait_for(lambda: time.monotonic() - t0 >= seconds, seconds + 1, "the stall's end")
+    finally:
+        os.kill(pid, signal.SIGCONT)
+
+
+def test_a_stalled_clock_is_waited_for_and_the_run_stays_exact(rigs, tmp_path: Path) -> None:
+    rig, obs = paced_run(rigs, tmp_path)
+    try:
+        pid = rig.children()["clock_2"]
+        n1 = obs.count("clock_1")
+        # 2.5 s: past its 1 s liveliness lease, which the others notice and say so.
+        stall(pid, 2.5, noticed=lambda: wait_for(
+            lambda: "clock_2 silent for" in rig.text, 10, "the others to notice the silence"))
+        # While it was stopped clock_1 could not run on (it waits in lockstep).
+        assert obs.count("clock_1") <= n1 + 2
+        assert rig.wait(120) == 0, rig.text[-2000:]
+    finally:
+        obs.close()
+    assert "lost clock_2" not in rig.text
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["complete"] is True and summary["exact"] is True, summary["reason"]
+    assert summary["stops"] == []
+    assert bag_impacts(tmp_path / "bag") == core_impacts(EPS, PERIODS)
+
+
+def test_a_stalled_analyzer_declares_no_live_clock_lost(rigs, tmp_path: Path) -> None:
+    rig, obs = paced_run(rigs, tmp_path)
+    try:
+        stall(rig.children()["analyzer"], 5.0)
+        assert rig.wait(120) == 0, rig.text[-2000:]
+    finally:
+        obs.close()
+    assert "lost clock" not in rig.text
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["complete"] is True and summary["exact"] is True, summary["reason"]
+    assert summary["stops"] == []
+    assert bag_impacts(tmp_path / "bag") == core_impacts(EPS, PERIODS)
+
+
+def test_a_killed_clock_is_lost_and_the_replay_reports_the_same_loss(rigs,
+                                                                     tmp_path: Path) -> None:
+    rig, obs = paced_run(rigs, tmp_path)
+    try:
+        os.kill(rig.children()["clock_2"], signal.SIGKILL)
+        code = rig.wait(120)
+    finally:
+        obs.close()
+    assert code != 0 and "clock_2 (signal 9)" in rig.text, rig.text[-2000:]
+    live = json.loads((tmp_path / "s.json").read_text())
+    (stop,) = live["stops"]
+    assert stop["clock"] == "clock_2" and stop["how"] == "lost"
+    assert live["exact"] is False and "clock_2" in live["reason"] and "gone" in live["reason"]
+    assert live["complete"] is True  # the run reached its end, without clock_2
+    r = subprocess.run([str(BIN / "huygens-rig"), "play", str(tmp_path / "bag"), "--analyze",
+                        "--summary", str(tmp_path / "played.json")],
+                       capture_output=True, text=True, env=env(), timeout=120)
+    assert r.returncode != 0 and "not the exact model's" in r.stderr, r.stderr[-2000:]
+    played = json.loads((tmp_path / "played.json").read_text())
+    assert played == live
+
+
+def test_a_loss_elsewhere_that_comes_back_fails_the_run(tmp_path: Path, capfd) -> None:
+    """clock_2 on "another host" (a host key of its own): a lapse there cannot be checked
+    against its pid, so after loss_timeout it is lost; when it comes back the run is not
+    exact, says why, and the analyzer exits non-zero."""
+    cfg = write_config(tmp_path / "c.yaml", {"mu": 2.54e-3, "h": 0.032, "alpha": 7e-4,
+                                             "loss_timeout": 1.0},
+                       clock_1={"omega": 4.48799 + EPS},
+                       clock_2={"omega": 4.48799 - EPS, "initial_phase": 0.8 * 3.14159265})
+    summary = tmp_path / "s.json"
+    nodes, _ = plan(parser().parse_args(["run", "--config", str(cfg), "--periods", "2000",
+                                         "--rate", "200", "--summary", str(summary)]))
+    params = tmp_path / "params.yaml"
+    config.write(params, nodes)
+    with DomainLease() as lease:
+        procs = Processes({**ros_defaults(env()), "ROS_DOMAIN_ID": str(lease.domain_id)})
+        obs = None
+        try:
+            analyzer = procs.start("analyzer", "analyzer", params)
+            procs.start("photogate", "photogate", params)
+            procs.start("clock", "clock_1", params)
+            clock_2 = procs.start("clock", "clock_2", params,
+                                  env={"HUYGENS_HOST_KEY": "another-host"})
+            obs = Observer(lease.domain_id)
+            wait_for(lambda: obs.count("clock_2") >= 200, 60, "clock_2 knocking")
+            n1 = obs.count("clock_1")
+            # Stopped past lease + loss_timeout: clock_1 declares it lost and runs on.
+            stall(clock_2.proc.pid, 0.0, noticed=lambda: wait_for(
+                lambda: obs.count("clock_1") >= n1 + 50, 30, "clock_1 to run on without it"))
+            wait_for(lambda: analyzer.code is not None, 60, "the analyzer to end")
+        finally:
+            if obs is not None:
+                obs.close()
+            procs.stop()
+    assert analyzer.code == 4
+    out = json.loads(summary.read_text())
+    assert out["exact"] is False and out["complete"] is False
+    assert "another host" in out["reason"] and "declared lost but is alive" in out["reason"]
+    err = capfd.readouterr().err
+    assert "this run is not exact" in err
+
+
+def test_a_bad_analyzer_parameter_ends_the_run_at_once(tmp_path: Path) -> None:
+    cfg = write_config(tmp_path / "c.yaml", {}, analyzer={"window": 0})
+    t0 = time.monotonic()
+    r = subprocess.run([str(BIN / "huygens-rig"), "run", "--config", str(cfg)],
+                       capture_output=True, text=True, env=env(), timeout=60)
+    took = time.monotonic() - t0
+    assert r.returncode != 0 and "'window'" in r.stderr and "Traceback" not in r.stderr
+    # Process starts cost ~0.5 s each here; the nodes' shutdown a little more.
+    assert took < 6.0, f"{took:.1f} s"
+
+
+def test_a_stranger_on_the_impacts_topic_is_refused(rigs, tmp_path: Path) -> None:
+    from std_msgs.msg import Header
+
+    rig, obs = paced_run(rigs, tmp_path)
+    try:
+        pub = obs.node.create_publisher(Header, topics.IMPACTS, topics.data_qos())
+        wait_for(lambda: pub.get_subscription_count() >= 3, 20, "the rig to hear the stranger")
+        pub.publish(convert.impact_msg(0, "clock_1"))  # another rig's clock_1, from t = 0
+        code = rig.wait(60)
+    finally:
+        obs.close()
+    assert code != 0
+    lines = [ln for ln in rig.lines if "foreign message" in ln]
+    assert lines and all("/wall/impacts" in ln and "/observer" in ln for ln in lines), rig.text
+    assert "Traceback" not in rig.text
