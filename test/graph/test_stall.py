@@ -50,9 +50,7 @@ def test_a_stalled_clock_is_waited_for_and_the_run_stays_exact(rigs, tmp_path: P
     try:
         pid = rig.children()["clock_2"]
         n1 = obs.count("clock_1")
-        # 2.5 s: past its 1 s liveliness lease, which the others notice and say so.
-        stall(pid, 2.5, noticed=lambda: wait_for(
-            lambda: "clock_2 silent for" in rig.text, 10, "the others to notice the silence"))
+        stall(pid, 2.5)  # past its 1 s liveliness lease
         # While it was stopped clock_1 could not run on (it waits in lockstep).
         assert obs.count("clock_1") <= n1 + 2
         assert rig.wait(120) == 0, rig.text[-2000:]
@@ -60,9 +58,10 @@ def test_a_stalled_clock_is_waited_for_and_the_run_stays_exact(rigs, tmp_path: P
         obs.close()
     assert "lost clock_2" not in rig.text
     summary = json.loads((tmp_path / "s.json").read_text())
-    assert summary["complete"] is True and summary["exact"] is True, summary["reason"]
     assert summary["stops"] == []
     assert bag_impacts(tmp_path / "bag") == core_impacts(EPS, PERIODS)
+    assert summary["complete"] is True and summary["exact"] is True, summary["reason"]
+    assert "clock_2 silent for" in rig.text  # the others noticed, and said they wait
 
 
 def test_a_stalled_analyzer_declares_no_live_clock_lost(rigs, tmp_path: Path) -> None:
