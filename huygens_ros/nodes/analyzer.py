@@ -106,7 +106,7 @@ class AnalyzerNode(Node):
         self.untrusted: list[str] = []  # why the run is not the exact model's, in order
         self.revived = False
         self.last_impact = [-1] * n  # ns
-        self.last_crossing = [-1] * n
+        self.released = [-1] * n  # ns: the latest crossing handed to the analysis
         self.watcher = None if self.playback else Watcher(
             self, self.names, me=None, lease=lease, loss_timeout=loss_timeout,
             done=self._done, on_revived=self._revived)
@@ -175,19 +175,22 @@ class AnalyzerNode(Node):
 
     # -- inputs -----------------------------------------------------------------------------
     def _sender(self, topic: str, name: str, stamp: int, last: list[int]) -> int:
-        """Which clock a stamped message is of; a stranger's is refused, not analysed."""
+        """Which clock a stamped message is of; a stranger's is refused, not analysed.
+
+        `last[k]`: no message of clock k stamped earlier can still come from the run.
+        """
         if name not in self.names:
             raise ForeignMessageError(
                 foreign(self, topic, f"frame_id '{name}' is not a clock of this run"))
         k = self.names.index(name)
         if stamp < last[k]:
             raise ForeignMessageError(foreign(self, topic, went_back(name, stamp, last[k])))
-        last[k] = stamp
         return k
 
     def on_impact(self, raw: bytes) -> None:
         name, stamp = convert.parse_header_cdr(raw)
         k = self._sender(topics.IMPACTS, name, stamp, self.last_impact)
+        self.last_impact[k] = stamp  # a clock publishes its kicks in time order
         self._write(topics.IMPACTS, stamp, raw)
         self._heard(k, "an impact of it arrived after the loss")
         self.impacts[k] += 1
@@ -195,7 +198,10 @@ class AnalyzerNode(Node):
 
     def on_crossing(self, raw: bytes) -> None:
         name, stamp = convert.parse_header_cdr(raw)
-        k = self._sender(topics.CROSSINGS, name, stamp, self.last_crossing)
+        # The board's timing error may swap two crossings on the wire; the sequencer puts
+        # them back in order.  One earlier than what it has already released, though, the
+        # photogate said was no longer on its way.
+        k = self._sender(topics.CROSSINGS, name, stamp, self.released)
         self._write(topics.CROSSINGS, stamp, raw)
         self.crossings += 1
         self.order.crossing(k, stamp / 1e9)
@@ -204,6 +210,7 @@ class AnalyzerNode(Node):
     def _advance(self) -> None:
         for t, kind, k, how in self.order.ready():
             if kind == CROSSING:
+                self.released[k] = max(self.released[k], convert.ns_round(t))
                 self._emit(self.analysis.add_crossing(self.names[k], t))
             else:
                 self._emit(self.analysis.clock_stopped(self.names[k], t, how=how))
