@@ -167,3 +167,20 @@ def test_a_stranger_on_the_impacts_topic_is_refused(rigs, tmp_path: Path) -> Non
     lines = [ln for ln in rig.lines if "foreign message" in ln]
     assert lines and all("/wall/impacts" in ln and "/observer" in ln for ln in lines), rig.text
     assert "Traceback" not in rig.text
+
+
+def test_a_stranger_on_the_crossings_topic_is_refused(rigs, tmp_path: Path) -> None:
+    from std_msgs.msg import Header
+
+    rig, obs = paced_run(rigs, tmp_path)
+    try:
+        pub = obs.node.create_publisher(Header, topics.CROSSINGS, topics.data_qos())
+        wait_for(lambda: pub.get_subscription_count() >= 1, 20, "the analyzer to hear it")
+        pub.publish(convert.crossing_msg(10**9, "gate_7"))  # another lab's board
+        code = rig.wait(60)
+    finally:
+        obs.close()
+    assert code != 0
+    (line,) = [ln for ln in rig.lines if "foreign message" in ln]
+    assert "[analyzer]" in line and "/photogate/crossings" in line and "'gate_7'" in line
+    assert "/observer" in line and "Traceback" not in rig.text
