@@ -30,7 +30,8 @@ waits for it, when the clock's state changes, or when it has waited `quiet` wall
 with nothing arriving (which keeps every blocked snapshot moving, as above).
 
 A clock that stops or finishes says so (it will never kick again) and drops out of the
-others' checks; a clock whose process dies is dropped when DDS liveliness says so.
+others' checks; a clock whose process is known dead is dropped (:mod:`huygens_ros.peers`
+says when: a liveliness lapse alone only makes it suspect, and it is waited for).
 This module is pure: the node only moves these values to and from messages.
 """
 
@@ -188,7 +189,10 @@ class ClockProcess:
             self._dirty = True
 
     def on_lost(self, sender: int) -> None:
-        """A peer's process died: run on without it, as the rig's clock 1 did."""
+        """A peer is dead (see peers): run on without it, as the rig's clock 1 did.
+
+        Its impacts from then on are not heard, so if it was not dead after all the run is
+        no longer the exact model's; the node must say so."""
         if sender == self.i or self.gone[sender]:
             return
         self.gone[sender] = True

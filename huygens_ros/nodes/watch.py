@@ -102,7 +102,9 @@ def foreign(node: Node, topic: str, what: str) -> str:
     """One line naming the topic, what no node of this run can have sent, and who
     publishes there (the stranger among them)."""
     infos = node.get_publishers_info_by_topic(topic)
-    names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+    # A writer whose node's name has not reached us yet is listed by rmw as "unknown".
+    names = sorted("a node not yet named" if "_UNKNOWN_" in i.node_name else
+                   f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
     return f"foreign message on {topic}: {what}; its publishers: {', '.join(names) or 'gone'}"
 
 

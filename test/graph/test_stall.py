@@ -165,7 +165,11 @@ def test_a_stranger_on_the_impacts_topic_is_refused(rigs, tmp_path: Path) -> Non
         obs.close()
     assert code != 0
     lines = [ln for ln in rig.lines if "foreign message" in ln]
-    assert lines and all("/wall/impacts" in ln and "/observer" in ln for ln in lines), rig.text
+    assert lines and all("/wall/impacts" in ln for ln in lines), rig.text
+    # The stranger is named once the graph has its node's name, which DDS discovery may
+    # bring after the writer itself.
+    assert all("/observer" in ln or "a node not yet named" in ln for ln in lines), rig.text
+    assert all(len(ln) < 300 and "_UNKNOWN_" not in ln for ln in lines), rig.text
     assert "Traceback" not in rig.text
 
 
