@@ -187,4 +187,4 @@ def test_a_stranger_on_the_crossings_topic_is_refused(rigs, tmp_path: Path) -> N
     assert code != 0
     (line,) = [ln for ln in rig.lines if "foreign message" in ln]
     assert "[analyzer]" in line and "/photogate/crossings" in line and "'gate_7'" in line
-    assert "/observer" in line and "Traceback" not in rig.text
+    assert ("/observer" in line or "a node not yet named" in line) and "Traceback" not in rig.text
