@@ -8,7 +8,7 @@ EXECUTABLES = ["clock", "photogate", "analyzer", "player"]
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=[PACKAGE, f"{PACKAGE}.nodes", f"{PACKAGE}.bag"],
+    packages=[PACKAGE, f"{PACKAGE}.nodes", f"{PACKAGE}.bag", f"{PACKAGE}.lab"],
     # The exact event loop in C for whole runs and maps; loaded with ctypes, no Python API.
     ext_modules=[
         Extension(

@@ -1,0 +1,121 @@
+"""``huygens-rig import FILE... --out BAG``: a lab's photogate log becomes a bag.
+
+The files are read strictly (:mod:`huygens_ros.lab.logs`), each clock's crossings are
+cleaned and numbered by cycle (:mod:`huygens_ros.lab.cleaning`), and the bag is written
+with the analysis of what was kept (:mod:`huygens_ros.lab.recording`).  A bad file gives
+one line naming it (and the line) and exit code 1; bad arguments give exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from huygens_ros import __version__
+from huygens_ros.errors import HuygensError
+from huygens_ros.lab import cleaning, logs, recording
+
+PROG = "huygens-rig import"
+DEFAULT_WINDOW = 1000  # the analyzer's running-average length, as in a live run
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive integer")
+    return value
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    ap.add_argument("files", nargs="+", type=Path, metavar="FILE",
+                    help="CSV with a 'time,clock' header, or one file of times per clock")
+    ap.add_argument("--out", type=Path, required=True, metavar="BAG",
+                    help="bag directory to create (must not exist, or be empty)")
+    ap.add_argument("--max-gap", type=_positive, default=cleaning.MAX_GAP, metavar="CYCLES",
+                    help="longest run of missing cycles still counted as exact "
+                         f"(default {cleaning.MAX_GAP})")
+    ap.add_argument("--window", type=_positive, default=DEFAULT_WINDOW,
+                    help=f"running-average length of the analysis (default {DEFAULT_WINDOW})")
+    return ap
+
+
+def run_info(rec: logs.Recording, clocks: list[cleaning.CleanClock], *, max_gap: int,
+             window: int) -> dict[str, Any]:
+    """The bag's metadata: where the crossings came from and what was done to them."""
+    return {
+        "huygens_ros_version": __version__,
+        "measured": True,
+        "origin": "lab recording, imported by huygens-rig import (not simulated)",
+        "clocks": len(clocks),
+        "source_files": [s.record() for s in rec.sources],
+        "config": {"analyzer": {"window": window}},
+        "predictions": {},
+        "cleaning": {"tolerance_periods": cleaning.TOLERANCE, "bounce_periods": cleaning.BOUNCE,
+                     "max_gap_cycles": max_gap, "end_periods": cleaning.END},
+        "repairs": {c.name: c.record() for c in clocks},
+    }
+
+
+def import_files(files: Sequence[Path], out: Path, *, max_gap: int = cleaning.MAX_GAP,
+                 window: int = DEFAULT_WINDOW) -> tuple[list[cleaning.CleanClock], dict]:
+    """Read, clean and write; returns the cleaned clocks and the analysis summary."""
+    recording._check_out(out)
+    rec = logs.read(files)
+    where = {k: ", ".join(v) for k, v in rec.files.items()}
+    clocks = cleaning.clean(rec.times, where=where, max_gap=max_gap)
+    info = run_info(rec, clocks, max_gap=max_gap, window=window)
+    summary = recording.write(out, clocks, window=window, run_info=info)
+    return clocks, summary
+
+
+def _describe(c: cleaning.CleanClock) -> str:
+    r = c.record()
+    parts = [f"{r['crossings_kept']} of {r['crossings_in']} crossings kept, {r['cycles']} cycles,"
+             f" period {c.period:.6f} s"]
+    for key, label in (("bounces_dropped", "bounces dropped"),
+                       ("spurious_dropped", "spurious dropped"),
+                       ("missing_cycles", "cycles missing (left missing)"),
+                       ("stalls", "stalls"), ("breaks", "breaks (count across is a guess)")):
+        if r[key]:
+            parts.append(f"{r[key]} {label}")
+    if c.ended_t is not None:
+        parts.append(f"crossings end at t = {c.ended_t:.3f} s")
+    return f"  {c.name}: " + "; ".join(parts)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = parser()
+    try:
+        args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
+    except SystemExit as exc:  # argparse printed its usage line
+        return int(exc.code) if isinstance(exc.code, int) else 2
+    try:
+        clocks, summary = import_files(args.files, args.out, max_gap=args.max_gap,
+                                       window=args.window)
+    except HuygensError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; no bag written", file=sys.stderr)
+        return 130
+    print(f"{args.out}: {sum(len(c.times) for c in clocks)} crossings of {len(clocks)} clocks "
+          f"(measured)")
+    for c in clocks:
+        print(_describe(c))
+    for name, pair in summary["pairs"].items():
+        last = pair["last_delay"]
+        text = "n/a" if last is None else f"{last:+.3f}"
+        print(f"  clock_1 - {name}: {pair['delays']} delays, last {text} periods, "
+              f"locked {100 * (pair['locked_fraction'] or 0):.0f} % of the time")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

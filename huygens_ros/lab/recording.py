@@ -1,0 +1,150 @@
+"""A cleaned lab recording written as a bag, as the rig's analyzer would have recorded it.
+
+The bag holds ``/photogate/crossings`` (std_msgs/Header, stamp = crossing time, frame_id
+= the clock) with the crossings that were kept, and what the analyzer computes from them
+(periods, delays, lock changes, the summary), so that ``report`` and ``calibrate`` take it
+like a recorded run.  Nothing the lab did not measure is in it: no impacts, motion,
+``/clock`` or statuses.  The analysis is :class:`huygens_ros.analysis.Analyzer` fed as the
+analyzer node feeds it in playback (crossings in stamp order, ties by clock).
+
+The bag is written into a temporary directory beside its destination and renamed into
+place when complete, so an error or Ctrl-C never leaves a half-written bag.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from huygens_ros.analysis import Analyzer, Output
+from huygens_ros.bag.writer import BagWriter
+from huygens_ros.errors import BagError
+from huygens_ros.lab import cdr
+from huygens_ros.lab.cleaning import CleanClock
+
+# The rig's names and QoS (huygens_ros.topics imports rclpy; test/lab checks these agree).
+CROSSINGS = "/photogate/crossings"
+DELAY = "/analyzer/delay"
+LOCKED = "/analyzer/locked"
+SUMMARY = "/analyzer/summary"
+DEPTH = 2000
+HEADER, FLOAT64, BOOL, STRING = (f"std_msgs/msg/{t}" for t in ("Header", "Float64", "Bool",
+                                                               "String"))
+_FOREVER = {"sec": 9223372036, "nsec": 854775807}
+# An imported bag is written in one go: no chunk needs closing early for a crash's sake.
+_NEVER_NS = 2**62
+
+
+def period_topic(clock: str) -> str:
+    return f"/analyzer/{clock}/period"
+
+
+def delay_topic(clock: str) -> str:
+    return DELAY if clock == "clock_2" else f"/analyzer/{clock}/delay"
+
+
+def qos(topic: str) -> list[dict[str, Any]]:
+    """The QoS the rig offers `topic` with, as rosbag2 records it."""
+    latched = topic in (LOCKED, SUMMARY)
+    return [{
+        "history": "keep_last",
+        "depth": 1 if latched else DEPTH,
+        "reliability": "reliable",
+        "durability": "transient_local" if latched else "volatile",
+        "deadline": dict(_FOREVER),
+        "lifespan": dict(_FOREVER),
+        "liveliness": "automatic",
+        "liveliness_lease_duration": dict(_FOREVER),
+        "avoid_ros_namespace_conventions": False,
+    }]
+
+
+def stamp_ns(t: float) -> int:
+    """A logged time (s) to the nearest nanosecond, as the rig stamps a crossing."""
+    return max(0, int(round(t * 1e9)))
+
+
+def topics_of(names: list[str]) -> dict[str, str]:
+    out = {CROSSINGS: HEADER}
+    for name in names:
+        out[period_topic(name)] = FLOAT64
+    for name in names[1:]:
+        out[delay_topic(name)] = FLOAT64
+    out[LOCKED] = BOOL
+    out[SUMMARY] = STRING
+    return out
+
+
+def _ordered(clocks: list[CleanClock]) -> list[tuple[int, int]]:
+    """(stamp ns, clock index) of every kept crossing, in the analyzer's order."""
+    return sorted((stamp_ns(t), k) for k, c in enumerate(clocks) for t in c.times)
+
+
+def _encoded(out: Output) -> tuple[str, int, bytes]:
+    t = int(round(out.t * 1e9))
+    if out.kind == "locked":
+        return LOCKED, t, cdr.boolean(bool(out.value))
+    assert out.clock is not None
+    topic = period_topic(out.clock) if out.kind == "period" else delay_topic(out.clock)
+    return topic, t, cdr.float64(float(out.value))
+
+
+def _write_run(bag: BagWriter, clocks: list[CleanClock], *, window: int,
+               run_info: dict[str, Any]) -> dict[str, Any]:
+    names = [c.name for c in clocks]
+    for topic, msgtype in topics_of(names).items():
+        bag.add_topic(topic, msgtype, qos=qos(topic))
+    analysis = Analyzer(names, window=window, predictions=run_info.get("predictions") or {})
+    counts: dict[str, int] = {}
+    end = 0
+    for stamp, k in _ordered(clocks):
+        bag.write(CROSSINGS, stamp, cdr.header(stamp, names[k]))
+        counts[CROSSINGS] = counts.get(CROSSINGS, 0) + 1
+        end = max(end, stamp)
+        for out in analysis.add_crossing(names[k], stamp / 1e9):
+            topic, t, raw = _encoded(out)
+            bag.write(topic, t, raw)
+            counts[topic] = counts.get(topic, 0) + 1
+    summary = analysis.summary()
+    summary["complete"] = True
+    summary["run"] = run_info
+    summary["messages"] = dict(sorted(counts.items()))
+    bag.write(SUMMARY, end, cdr.string(json.dumps(summary, sort_keys=False)))
+    return summary
+
+
+def _check_out(out: Path) -> None:
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise BagError(f"{out}: exists and is not a directory; not overwriting")
+    if out.is_dir() and any(out.iterdir()):
+        raise BagError(f"{out}: directory exists and is not empty; not overwriting")
+
+
+def write(out: Path, clocks: list[CleanClock], *, window: int, run_info: dict[str, Any]
+          ) -> dict[str, Any]:
+    """Write the bag at `out` (new or an empty directory); returns the analysis summary."""
+    _check_out(out)
+    parent = out.absolute().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".importing", dir=parent))
+    except OSError as exc:
+        raise BagError(f"{out}: cannot create the bag: {exc.strerror}") from None
+    try:
+        staged = tmp / out.name
+        with BagWriter(staged, metadata=run_info, flush_every_ns=_NEVER_NS) as bag:
+            summary = _write_run(bag, clocks, window=window, run_info=run_info)
+        (staged / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        _check_out(out)
+        if out.is_dir():
+            out.rmdir()
+        os.rename(staged, out)
+    except OSError as exc:
+        raise BagError(f"{out}: cannot write the bag: {exc.strerror}") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return summary
