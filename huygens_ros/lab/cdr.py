@@ -37,8 +37,8 @@ def float64(value: float) -> bytes:
 
 
 def boolean(value: bool) -> bytes:
-    """std_msgs/msg/Bool."""
-    return _ENCAPSULATION + (b"\x01" if value else b"\x00")
+    """std_msgs/msg/Bool (rclpy pads its one byte to four)."""
+    return _ENCAPSULATION + (b"\x01" if value else b"\x00") + b"\x00\x00\x00"
 
 
 def string(text: str) -> bytes:
