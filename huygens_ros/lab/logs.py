@@ -115,7 +115,7 @@ def _text_lines(path: Path, data: bytes) -> list[str]:
     if nul >= 0:
         raise _fail(path, data.count(b"\n", 0, nul) + 1, "not a text file (a NUL byte)")
     try:
-        text = data.decode("utf-8")
+        text = data.decode("utf-8-sig")  # a spreadsheet's byte-order mark is no data
     except UnicodeDecodeError as exc:
         line = data.count(b"\n", 0, exc.start) + 1
         raise _fail(path, line, "not a text file (not UTF-8)") from None
@@ -236,11 +236,12 @@ def read(paths: Sequence[str | os.PathLike[str]]) -> Recording:
         else:
             time_files += 1
             series = {time_files: _parse_times(path, rows)}
-        count = 0
+        count = sum(len(s.times) for s in series.values())
+        if not count:
+            raise _fail(path, None, "holds no crossings (a header only)")
         for k, s in series.items():
             per_clock.setdefault(k, []).append(s.times)
             files.setdefault(k, []).append(str(path))
-            count += len(s.times)
         sources.append(SourceFile(str(path), kind, len(rows), count,
                                   hashlib.sha256(data).hexdigest(), comments))
     n = max(per_clock, default=0)

@@ -43,6 +43,13 @@ def test_csv_with_comments_both_clock_styles_and_any_order_across_clocks(tmp_pat
     assert src.comments == ["lab log", "run 3, board B"]
 
 
+def test_windows_line_ends_and_a_byte_order_mark(tmp_path: Path) -> None:
+    f = tmp_path / "excel.csv"
+    f.write_bytes(b"\xef\xbb\xbf" + "\r\n".join(["time,clock", *good_lines()]).encode() + b"\r\n")
+    rec = logs.read([f])
+    assert rec.times[1][:2] == [0.01, 0.01 + P1] and len(rec.times[2]) == 40
+
+
 def test_columns_in_any_order_and_extra_columns(tmp_path: Path) -> None:
     body = [f"{k},x,{t:.6f}" for t, k in rows()]
     rec = logs.read([csv(tmp_path / "a.csv", body, header="clock,note,time")])
@@ -110,6 +117,7 @@ def bad_cases(tmp_path: Path) -> dict[str, tuple[list[Path], str]]:
         "empty file": ([d / "empty.csv"], "empty.csv: is empty"),
         "blank file": ([d / "blank.csv"], "blank.csv: is empty"),
         "only comments": ([d / "comments.csv"], "comments.csv: holds no crossings"),
+        "header only": ([csv(d / "head.csv", ["# none"])], "head.csv: holds no crossings"),
         "not text": ([d / "binary.csv"], "binary.csv:3: not a text file"),
         "not utf-8": ([d / "latin1.csv"], "latin1.csv:2: not a text file (not UTF-8)"),
         "directory": ([d / "adir"], "adir: is a directory"),
@@ -134,7 +142,8 @@ def bad_cases(tmp_path: Path) -> dict[str, tuple[list[Path], str]]:
 @pytest.mark.parametrize("case", [
     "no header", "text in a time", "negative time", "nan", "inf", "overflow", "underscore",
     "clock 0", "clock text", "ragged row", "time goes back", "empty file", "blank file",
-    "only comments", "not text", "not utf-8", "directory", "fifo", "huge", "missing",
+    "only comments", "header only", "not text", "not utf-8", "directory", "fifo", "huge",
+    "missing",
     "one clock", "clock numbers skip", "too few crossings", "same file twice",
     "mixed formats", "no steady period",
 ])
