@@ -9,6 +9,7 @@ one line naming it (and the line) and exit code 1; bad arguments give exit code 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -90,12 +91,18 @@ def _describe(c: cleaning.CleanClock) -> str:
     return f"  {c.name}: " + "; ".join(parts)
 
 
+def _interrupt(signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = parser()
     try:
         args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
     except SystemExit as exc:  # argparse printed its usage line
         return int(exc.code) if isinstance(exc.code, int) else 2
+    # A kill asks for the same clean exit as Ctrl-C: the staged bag is removed.
+    old = signal.signal(signal.SIGTERM, _interrupt)
     try:
         clocks, summary = import_files(args.files, args.out, max_gap=args.max_gap,
                                        window=args.window)
@@ -105,6 +112,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; no bag written", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, old)
     print(f"{args.out}: {sum(len(c.times) for c in clocks)} crossings of {len(clocks)} clocks "
           f"(measured)")
     for c in clocks:

@@ -30,6 +30,7 @@ from huygens_ros.errors import HuygensError
 # Ten million crossings (about two months of two clocks); a bigger file is not a recording.
 MAX_BYTES = 256 * 1024 * 1024
 MAX_CLOCKS = 64
+MAX_TIME = 9.2e9  # s: a bag stamps nanoseconds in 63 bits (292 years)
 COMMENTS_KEPT = 20  # a file's first comment lines go into the bag's metadata
 CSV, TIMES = "csv", "times"
 
@@ -130,6 +131,9 @@ def _time(path: Path, line: int, text: str) -> float:
         raise _fail(path, line, f"time {text[:40]!r} is not finite")
     if t < 0.0:
         raise _fail(path, line, f"time {text[:40]!r} is negative (seconds from the start)")
+    if t > MAX_TIME:
+        raise _fail(path, line, f"time {text[:40]!r} is beyond {MAX_TIME:g} s (seconds from "
+                                "the start)")
     return t
 
 

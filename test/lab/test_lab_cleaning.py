@@ -81,6 +81,7 @@ def test_a_bounce_on_the_first_crossing_and_a_stray_trigger_mid_period() -> None
     c = cleaning.clean_clock("clock_1", log, where="x")
     assert c.times == t and c.cycles == list(range(60))
     assert (c.bounces, c.spurious) == (1, 1)
+    assert c.dropped == [(t[0] + 0.004, "bounce"), (t[10] + 0.61, "spurious")]
 
 
 def test_a_late_double_trigger_keeps_the_one_on_the_rhythm() -> None:

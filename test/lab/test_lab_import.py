@@ -170,3 +170,42 @@ def test_the_example_recording_is_what_its_header_says(tmp_path: Path) -> None:
     assert [c.name for c in clocks] == ["clock_1", "clock_2"]
     assert clocks[1].ended_t is not None and all(len(c.gaps) > 10 for c in clocks)
     assert summary["pairs"]["clock_2"]["delays"] == 1500
+
+
+def test_three_clocks_each_paired_with_clock_1(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    times = {k: [0.1 * k + i * (1.4 + 1e-4 * k) + 1e-3 * ((i * 37 + k) % 7 - 3) / 3
+                 for i in range(200)] for k in (1, 2, 3)}
+    log = tmp_path / "three.csv"
+    log.write_text(synthetic.csv_text(times))
+    assert import_in_process(capsys, log, "--out", tmp_path / "bag")[0] == 0
+    bag = open_bag(tmp_path / "bag")
+    assert bag.metadata["clocks"] == 3
+    assert bag.topics[topics.delay("clock_3")].count == 199
+    assert bag.topics[topics.DELAY].count == 199
+    assert bag.topics[topics.period("clock_3")].count == 199
+
+
+def test_a_killed_import_leaves_nothing(tmp_path: Path) -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    rows = sorted((0.3 * k + i * 1.4 + 1e-3 * ((i * 37) % 7), k)
+                  for k in (1, 2) for i in range(150_000))
+    log = tmp_path / "long.csv"
+    log.write_text("time,clock\n" + "".join(f"{t:.6f},{k}\n" for t, k in rows))
+    out = tmp_path / "out" / "bag"
+    proc = subprocess.Popen([sys.executable, "-m", "huygens_ros.lab.crossings_import",
+                             str(log), "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not list((tmp_path / "out").glob(".bag.*.importing/bag/*.mcap")):
+        assert proc.poll() is None and time.monotonic() < deadline, "no staged bag appeared"
+        time.sleep(0.01)
+    os.kill(proc.pid, signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and err.strip() == "huygens-rig import: interrupted; no bag " \
+        "written"
+    assert list((tmp_path / "out").iterdir()) == []

@@ -108,6 +108,8 @@ def bad_cases(tmp_path: Path) -> dict[str, tuple[list[Path], str]]:
         "inf": ([csv(d / "inf.csv", [*good[:2], "inf,1"])], "inf.csv:4: time 'inf' is not"),
         "overflow": ([csv(d / "big.csv", [*good[:2], "1e999,1"])], "big.csv:4: time '1e999' is "
                                                                    "not finite"),
+        "too late": ([csv(d / "late.csv", [*good[:2], "1e10,1"])], "late.csv:4: time '1e10' is "
+                                                                  "beyond"),
         "underscore": ([csv(d / "us.csv", [*good[:2], "1_000,1"])], "us.csv:4: time '1_000'"),
         "clock 0": ([csv(d / "c0.csv", [*good[:2], "5.0,clock_0"])], "c0.csv:4: clock 'clock_0'"),
         "clock text": ([csv(d / "cx.csv", [*good[:2], "5.0,left"])], "cx.csv:4: clock 'left'"),
@@ -140,7 +142,8 @@ def bad_cases(tmp_path: Path) -> dict[str, tuple[list[Path], str]]:
 
 
 @pytest.mark.parametrize("case", [
-    "no header", "text in a time", "negative time", "nan", "inf", "overflow", "underscore",
+    "no header", "text in a time", "negative time", "nan", "inf", "overflow", "too late",
+    "underscore",
     "clock 0", "clock text", "ragged row", "time goes back", "empty file", "blank file",
     "only comments", "header only", "not text", "not utf-8", "directory", "fifo", "huge",
     "missing",
