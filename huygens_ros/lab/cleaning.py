@@ -218,6 +218,8 @@ class _Cleaner:
             o.dropped.append((last, "spurious"))
             o.times[-1] = t
             self.recent[-1] = (o.cycles[-1], t)
+            if o.gaps and o.gaps[-1].to_t == last:
+                o.gaps[-1].to_t = t
         else:
             o.dropped.append((t, "spurious"))
 

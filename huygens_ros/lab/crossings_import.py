@@ -34,7 +34,9 @@ def _positive(text: str) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog=PROG, description=(
+        "A lab's photogate log becomes a bag that report and play --analyze take like a "
+        "recorded run: the crossings kept, what was repaired, and their analysis."))
     ap.add_argument("files", nargs="+", type=Path, metavar="FILE",
                     help="CSV with a 'time,clock' header, or one file of times per clock")
     ap.add_argument("--out", type=Path, required=True, metavar="BAG",

@@ -48,13 +48,13 @@ class SourceFile:
 
     path: str
     format: str
-    lines: int
+    rows: int  # lines holding data (the CSV header too)
     crossings: int
     sha256: str
     comments: list[str] = field(default_factory=list)
 
     def record(self) -> dict[str, object]:
-        return {"path": self.path, "format": self.format, "lines": self.lines,
+        return {"path": self.path, "format": self.format, "rows": self.rows,
                 "crossings": self.crossings, "sha256": self.sha256, "comments": self.comments}
 
 
@@ -239,6 +239,8 @@ def read(paths: Sequence[str | os.PathLike[str]]) -> Recording:
             series = _parse_csv(path, rows)
         else:
             time_files += 1
+            if time_files > MAX_CLOCKS:
+                raise _fail(path, None, f"more than {MAX_CLOCKS} clocks")
             series = {time_files: _parse_times(path, rows)}
         count = sum(len(s.times) for s in series.values())
         if not count:
