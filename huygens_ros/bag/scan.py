@@ -66,7 +66,8 @@ class Bad(Exception):
     it runs past the end of the file (a writer stopped mid-record).
     """
 
-    def __init__(self, reason: str, *, declared_end: int | None = None, cut: bool = False):
+    def __init__(self, reason: str, *, declared_end: int | None = None,
+                 cut: bool = False) -> None:
         super().__init__(reason)
         self.declared_end = declared_end
         self.cut = cut

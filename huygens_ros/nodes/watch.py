@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 
+from rclpy.event_handler import QoSLivelinessChangedInfo
 from rclpy.node import Node
 from std_msgs.msg import String
 
@@ -38,15 +39,15 @@ class Watcher:
                                                self._identity_cb(k), topics.latched_qos())
                       for k, name in enumerate(self.names) if k != me]
 
-    def _identity_cb(self, k: int):  # noqa: ANN202
+    def _identity_cb(self, k: int) -> Callable[[String], None]:
         def cb(msg: String) -> None:
             self.watch.identity(k, Identity.from_json(msg.data))
 
         return cb
 
-    def liveliness(self, k: int):  # noqa: ANN202
+    def liveliness(self, k: int) -> Callable[[QoSLivelinessChangedInfo], None]:
         """The liveliness callback of peer k's status subscription."""
-        def cb(info) -> None:  # noqa: ANN001
+        def cb(info: QoSLivelinessChangedInfo) -> None:
             if info.alive_count == 0:
                 if not self.done(k):
                     self.watch.lapsed(k, time.monotonic())

@@ -141,14 +141,32 @@ def test_a_loss_elsewhere_that_comes_back_fails_the_run(tmp_path: Path, capfd) -
     assert "this run is not exact" in err
 
 
+def test_a_bad_analyzer_parameter_ends_the_node_at_once() -> None:
+    """The node itself, started as `ros2 run` would (the launcher refuses the value first)."""
+    from huygens_ros.processes import executable
+
+    lease = DomainLease(None)
+    try:
+        t0 = time.monotonic()
+        r = subprocess.run([*executable("analyzer"), "--ros-args", "-r", "__node:=analyzer",
+                            "-p", "window:=0"], capture_output=True, text=True, timeout=60,
+                           env={**env(), "ROS_DOMAIN_ID": str(lease.domain_id)},
+                           stdin=subprocess.DEVNULL)
+        took = time.monotonic() - t0
+    finally:
+        lease.release()
+    assert r.returncode == 2 and "'window'" in r.stderr and "Traceback" not in r.stderr
+    # A process start with rclpy costs ~0.5 s; nothing waits on peers before the check.
+    assert took < 3.0, f"{took:.1f} s"
+
+
 def test_a_bad_analyzer_parameter_ends_the_run_at_once(tmp_path: Path) -> None:
     cfg = write_config(tmp_path / "c.yaml", {}, analyzer={"window": 0})
     t0 = time.monotonic()
     r = subprocess.run([str(BIN / "huygens-rig"), "run", "--config", str(cfg)],
                        capture_output=True, text=True, env=env(), timeout=60)
     took = time.monotonic() - t0
-    assert r.returncode != 0 and "'window'" in r.stderr and "Traceback" not in r.stderr
-    # Process starts cost ~0.5 s each here; the nodes' shutdown a little more.
+    assert r.returncode != 0 and "analyzer.window" in r.stderr and "Traceback" not in r.stderr
     assert took < 6.0, f"{took:.1f} s"
 
 
