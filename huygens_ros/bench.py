@@ -18,6 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from huygens_ros import cli_args
 from huygens_ros.ros_env import DomainLease, ros_defaults
 
 PING, PONG = "/bench/ping", "/bench/pong"
@@ -148,20 +149,22 @@ def paper_config() -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["core"]:
+        # Its options are its own: parsed here, `--periods` would never reach it.
+        from huygens_ros import bench_core
+
+        return bench_core.main(argv[1:])
     ap = argparse.ArgumentParser(prog="huygens-rig bench")
     ap.add_argument("what", choices=["core", "graph", "_pong"])
-    ap.add_argument("--periods", type=int, default=20000)
-    ap.add_argument("--round-trips", type=int, default=5000)
+    ap.add_argument("--periods", type=cli_args.integer(1), default=20000)
+    ap.add_argument("--round-trips", type=cli_args.integer(1), default=5000)
     ap.add_argument("--config", default=None,
                     help="parameter file (default: the installed paper_fig6_stop.yaml)")
-    args, rest = ap.parse_known_args(argv)
+    args = ap.parse_args(argv)
     if args.what == "_pong":
         _pong()
         return 0
-    if args.what == "core":
-        from huygens_ros import bench_core
-
-        return bench_core.main(rest)
     ros_defaults()
     if args.config is None:
         args.config = paper_config()

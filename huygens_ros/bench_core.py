@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from huygens_ros import fast, wall
+from huygens_ros import cli_args, fast, wall
 from huygens_ros.params import PAPER_ALPHA, PAPER_OMEGA, PAPER_T0, ClockParams, WallParams
 
 EPS_RANGE = (5e-5, 3e-3)
@@ -149,11 +149,14 @@ def bench_map(n: int, periods: int, workers: int, rho: float) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="huygens-rig bench core", description=__doc__)
-    parser.add_argument("--periods", type=int, help="periods per run (100000; 20000 with --map)")
-    parser.add_argument("--repeat", type=int, default=3, help="best of this many (3)")
-    parser.add_argument("--map", type=int, metavar="N", help="time an N x N sweep instead")
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    parser.add_argument("--noise", type=float, default=0.0, metavar="RHO", help="map noise")
+    count = cli_args.integer(1)
+    parser.add_argument("--periods", type=count,
+                        help="periods per run (100000; 20000 with --map)")
+    parser.add_argument("--repeat", type=count, default=3, help="best of this many (3)")
+    parser.add_argument("--map", type=count, metavar="N", help="time an N x N sweep instead")
+    parser.add_argument("--workers", type=count, default=os.cpu_count() or 1)
+    parser.add_argument("--noise", type=cli_args.number(0.0), default=0.0, metavar="RHO",
+                        help="map noise")
     parser.add_argument("--no-python", action="store_true", help="skip the reference's run")
     args = parser.parse_args(argv)
     if not fast.KERNEL_AVAILABLE:

@@ -7,8 +7,8 @@ import math
 from collections.abc import Callable
 
 
-def integer(minimum: int) -> Callable[[str], int]:
-    """An argparse type: an integer >= `minimum`."""
+def integer(minimum: int, maximum: int | None = None, note: str = "") -> Callable[[str], int]:
+    """An argparse type: an integer >= `minimum` (and <= `maximum`; `note` says why)."""
 
     def parse(text: str) -> int:
         try:
@@ -17,6 +17,8 @@ def integer(minimum: int) -> Callable[[str], int]:
             raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
         if value < minimum:
             raise argparse.ArgumentTypeError(f"must be >= {minimum}: {text!r}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"must be <= {maximum}{note}: {text!r}")
         return value
 
     return parse

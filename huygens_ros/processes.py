@@ -2,18 +2,22 @@
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import os
 import shutil
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from huygens_ros.errors import HuygensError
 
 PACKAGE = "huygens_ros"
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
 def executable(exe: str) -> list[str]:
@@ -38,15 +42,56 @@ def executable(exe: str) -> list[str]:
     return [str(path)]
 
 
+def _libc() -> ctypes.CDLL | None:
+    name = ctypes.util.find_library("c")
+    try:
+        return ctypes.CDLL(name or "libc.so.6", use_errno=True)
+    except OSError:
+        return None
+
+
+_LIBC = _libc() if sys.platform.startswith("linux") else None
+
+
+def child_setup(*, nice: int = 0) -> Callable[[], None]:
+    """What a node's process runs between fork and exec.
+
+    The node gets SIGTERM when the launcher dies, however it dies (SIGKILL included): its
+    own session keeps the terminal's Ctrl-C away from it, so without this nothing would
+    ever stop it.  SIGTERM is the clean path (the analyzer still finalises its bag).  The
+    signal is armed in the child, so a launcher that died between fork and prctl would
+    not be noticed: the parent's pid is compared afterwards.  A node started by hand
+    never runs this and is not tied to anything.
+    """
+    parent = os.getpid()
+    libc = _LIBC
+
+    def setup() -> None:
+        if libc is not None:
+            libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+            if os.getppid() != parent:
+                os._exit(128 + signal.SIGTERM)
+        if nice:
+            os.nice(nice)
+
+    return setup
+
+
 @dataclass
 class Node:
     name: str
     proc: subprocess.Popen
     started: float = field(default_factory=time.monotonic)
+    interrupted: bool = False  # the launcher sent it a stop signal
 
     @property
     def code(self) -> int | None:
         return self.proc.poll()
+
+
+# How a node that was told to stop may end without having failed: its clean exit, or the
+# signal itself (a node still importing has no handler yet).
+STOPPED_CODES = {0, -signal.SIGINT, -signal.SIGTERM, 128 + signal.SIGINT, 128 + signal.SIGTERM}
 
 
 class Processes:
@@ -63,8 +108,7 @@ class Processes:
         cmd = [*executable(exe), "--ros-args", "-r", f"__node:={name}",
                "--params-file", str(params_file), *extra]
         proc = subprocess.Popen(cmd, env={**self.env, **(env or {})}, start_new_session=True,
-                                stdin=subprocess.DEVNULL,
-                                preexec_fn=(lambda: os.nice(nice)) if nice else None)
+                                stdin=subprocess.DEVNULL, preexec_fn=child_setup(nice=nice))
         node = Node(name, proc)
         self.nodes.append(node)
         return node
@@ -72,6 +116,7 @@ class Processes:
     def signal_all(self, sig: int) -> None:
         for n in self.nodes:
             if n.proc.poll() is None:
+                n.interrupted = True
                 try:
                     os.killpg(n.proc.pid, sig)
                 except ProcessLookupError:
@@ -91,16 +136,24 @@ class Processes:
             while time.monotonic() < deadline and any(n.proc.poll() is None for n in self.nodes):
                 time.sleep(0.05)
 
-    def wait_all(self, *, timeout: float) -> None:
+    def wait_all(self, *, timeout: float, stop: Callable[[], bool] = lambda: False) -> None:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and any(n.proc.poll() is None for n in self.nodes):
+            if stop():
+                return
             time.sleep(0.05)
 
     def failures(self) -> list[str]:
+        """Nodes that ended badly: an error code, or a signal nobody here sent them."""
         out = []
         for n in self.nodes:
             code = n.proc.poll()
-            if code not in (0, None):
-                how = f"signal {-code}" if code < 0 else f"exit code {code}"
-                out.append(f"{n.name} ({how})")
+            if code in (0, None) or (n.interrupted and code in STOPPED_CODES):
+                continue
+            out.append(f"{n.name} ({describe(code)})")
         return out
+
+
+def describe(code: int) -> str:
+    """How a process ended, as the launcher reports it: 'exit code 2', 'signal 9'."""
+    return f"signal {-code}" if code < 0 else f"exit code {code}"

@@ -7,16 +7,32 @@ default and leaving it is the user's explicit choice (set the variable yourself)
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import os
+import socket
 import sys
 import tempfile
 from pathlib import Path
 
-from huygens_ros.errors import ParameterError
+from huygens_ros.errors import HuygensError, ParameterError
 
-DOMAIN_MIN, DOMAIN_MAX = 1, 101  # ROS 2's safe range for Fast DDS's port arithmetic
+# ROS 2's domain ids on Linux: the RTPS ports of 0..101 and 215..232 stay clear of the
+# kernel's ephemeral range (32768..60999).  A lease picks from 1..101 by itself: 0 is
+# what every ROS 2 process on the machine uses when nobody set ROS_DOMAIN_ID.
+DOMAIN_MIN, DOMAIN_MAX = 1, 101
+VALID_DOMAINS = (*range(0, 102), *range(215, 233))
+VALID_TEXT = "0..101 or 215..232 (ROS 2's domain ids on Linux)"
 _LOCK_DIR = Path(tempfile.gettempdir()) / "huygens_ros-domains"
+
+# The RTPS well-known ports (DDSI-RTPS 9.6.1.1): PB + DG * domain + d1 + PG * participant
+# is a participant's unicast metatraffic port; Fast DDS binds it on every address.
+PB, DG, PG, D1 = 7400, 250, 2, 10
+PROBED_PARTICIPANTS = 4
+
+
+class DomainInUse(HuygensError):
+    """No ROS_DOMAIN_ID could be leased (held by a run here, or in use on the wire)."""
 
 
 def ros_defaults(env: dict[str, str] | None = None) -> dict[str, str]:
@@ -34,48 +50,112 @@ def ros_defaults(env: dict[str, str] | None = None) -> dict[str, str]:
     return env  # type: ignore[return-value]
 
 
+def metatraffic_port(domain: int, participant: int = 0) -> int:
+    return PB + DG * domain + D1 + PG * participant
+
+
+def on_the_wire(domain: int) -> bool:
+    """Whether a DDS participant of `domain` already runs on this host.
+
+    Its unicast metatraffic port is bound (participants take the lowest free id, so the
+    first few are enough).  This sees runs a lease cannot: started by hand, or by a
+    launcher that knows nothing of leases.
+    """
+    for participant in range(PROBED_PARTICIPANTS):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.bind(("0.0.0.0", metatraffic_port(domain, participant)))
+        except OSError as e:
+            if e.errno == errno.EADDRINUSE:
+                return True
+            raise
+        finally:
+            s.close()
+    return False
+
+
 class DomainLease:
     """Holds a ROS_DOMAIN_ID for one run, so concurrent runs never hear each other.
 
-    The lease is an flock on a file per domain id: it vanishes with the process, so a
-    killed run never leaves a domain taken.
+    The lease is a Unix socket bound to a name per domain in Linux's abstract namespace:
+    whatever TMPDIR or the file system say, one name exists once per network namespace
+    (one host, as DDS sees it), and the kernel frees it when the process dies, however it
+    dies.  The flock file of earlier versions is taken too, so that runs of both kinds
+    keep out of each other's way.  A domain some other participant already uses on the
+    wire is never leased.
     """
 
     def __init__(self, domain_id: int | None = None) -> None:
-        _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+        self._sock: socket.socket | None = None
         self._fd: int | None = None
         if domain_id is not None:
-            if not DOMAIN_MIN <= domain_id <= DOMAIN_MAX and domain_id != 0:
-                raise ParameterError("domain-id", domain_id, f"{DOMAIN_MIN}..{DOMAIN_MAX}")
-            if not self._try(domain_id):
-                raise ParameterError("domain-id", domain_id, "a domain no other run here holds")
+            if domain_id not in VALID_DOMAINS:
+                raise ParameterError("domain-id", domain_id, VALID_TEXT)
+            why = self._try(domain_id)
+            if why:
+                raise DomainInUse(f"ROS_DOMAIN_ID {domain_id} is taken: {why}")
             self.domain_id = domain_id
             return
-        start = DOMAIN_MIN + os.getpid() % (DOMAIN_MAX - DOMAIN_MIN + 1)
-        for k in range(DOMAIN_MAX - DOMAIN_MIN + 1):
-            d = DOMAIN_MIN + (start - DOMAIN_MIN + k) % (DOMAIN_MAX - DOMAIN_MIN + 1)
-            if self._try(d):
+        span = DOMAIN_MAX - DOMAIN_MIN + 1
+        start = os.getpid() % span
+        for k in range(span):
+            d = DOMAIN_MIN + (start + k) % span
+            if not self._try(d):
                 self.domain_id = d
                 return
-        raise ParameterError("domain-id", None, "free: every domain 1..101 is held by a run")
+        raise DomainInUse(
+            f"no free ROS_DOMAIN_ID in {DOMAIN_MIN}..{DOMAIN_MAX}: every one is held by a "
+            "run here or used by DDS participants on this host")
 
-    def _try(self, d: int) -> bool:
-        fd = os.open(_LOCK_DIR / f"{d}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+    def _try(self, d: int) -> str:
+        """'' with the lease on `d` taken, else why not."""
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            sock.bind(f"\0huygens_ros/domain/{d}")
         except OSError:
-            os.close(fd)
-            return False
-        self._fd = fd
-        return True
+            sock.close()
+            return "another huygens_ros run on this host holds it"
+        fd = _flock(d)
+        if fd == -1:
+            sock.close()
+            return "another huygens_ros run on this host holds it"
+        if on_the_wire(d):
+            sock.close()
+            if fd is not None:
+                os.close(fd)
+            return f"DDS participants on this host use it (port {metatraffic_port(d)} is bound)"
+        self._sock, self._fd = sock, fd
+        return ""
 
     def release(self) -> None:
         if self._fd is not None:
             os.close(self._fd)
             self._fd = None
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
 
     def __enter__(self) -> DomainLease:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.release()
+
+
+def _flock(d: int) -> int | None:
+    """The earlier versions' lease file: its fd, -1 if held, None if it cannot be made.
+
+    A directory that cannot be written is no reason to refuse a run: the socket is the
+    lease, the file only keeps older launchers away.
+    """
+    try:
+        _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+        fd = os.open(_LOCK_DIR / f"{d}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return -1
+    return fd

@@ -27,3 +27,9 @@ def test_number_is_finite_and_above_its_minimum() -> None:
         cli_args.number()("x")
     with pytest.raises(argparse.ArgumentTypeError, match=r">= 0 \(0 = fast\): '-1'"):
         cli_args.number(0.0, " (0 = fast)")("-1")
+
+
+def test_integer_may_have_a_maximum() -> None:
+    assert cli_args.integer(2, 16)("16") == 16
+    with pytest.raises(argparse.ArgumentTypeError, match=r"must be <= 16 \(why\): '17'"):
+        cli_args.integer(2, 16, " (why)")("17")

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import os
+import socket
+import subprocess
 import sys
+import textwrap
 
 import pytest
 
 from huygens_ros import ros_env
 from huygens_ros.errors import ParameterError
-from huygens_ros.ros_env import DomainLease, ros_defaults
+from huygens_ros.ros_env import DomainInUse, DomainLease, ros_defaults
 
 TEST_DOMAINS = range(60, 70)
 
@@ -54,7 +57,7 @@ def free_test_domain() -> DomainLease:
     for d in TEST_DOMAINS:
         try:
             return DomainLease(d)
-        except ParameterError:
+        except DomainInUse:
             continue
     pytest.skip("every test domain 60..69 is held by another run")
 
@@ -69,9 +72,8 @@ def test_two_leases_in_one_process_get_different_domains() -> None:
 def test_a_held_domain_is_refused_until_released() -> None:
     lease = free_test_domain()
     d = lease.domain_id
-    with pytest.raises(ParameterError, match="domain") as e:
+    with pytest.raises(DomainInUse, match=f"ROS_DOMAIN_ID {d} is taken: another huygens_ros run"):
         DomainLease(d)
-    assert e.value.name == "domain-id" and e.value.value == d
     lease.release()
     with DomainLease(d) as again:
         assert again.domain_id == d
@@ -86,7 +88,67 @@ def test_an_automatic_lease_skips_a_held_domain() -> None:
                 assert other.domain_id != held.domain_id
 
 
-@pytest.mark.parametrize("d", [-1, 102, 232])
+@pytest.mark.parametrize("d", [-1, 102, 214, 233])
 def test_a_domain_out_of_range_is_refused(d: int) -> None:
-    with pytest.raises(ParameterError, match="domain-id"):
+    with pytest.raises(ParameterError, match=r"domain-id.*0\.\.101 or 215\.\.232"):
         DomainLease(d)
+
+
+@pytest.mark.parametrize("d", [0, 215, 232])
+def test_every_ros_domain_may_be_asked_for(d: int) -> None:
+    try:
+        lease = DomainLease(d)
+    except DomainInUse:
+        pytest.skip(f"domain {d} is in use here")
+    with lease:
+        assert lease.domain_id == d
+
+
+_HOLD = textwrap.dedent("""
+    import sys
+    from huygens_ros.ros_env import DomainLease
+    lease = DomainLease(int(sys.argv[1]))
+    print("held", flush=True)
+    sys.stdin.read()
+""")
+
+
+def test_a_lease_holds_whatever_tmpdir_says(tmp_path) -> None:
+    """Another process with another TMPDIR (so another lock file) still cannot take it."""
+    lease = free_test_domain()
+    d = lease.domain_id
+    lease.release()
+    env = {**os.environ, "TMPDIR": str(tmp_path)}
+    holder = subprocess.Popen([sys.executable, "-c", _HOLD, str(d)], env=env, text=True,
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(DomainInUse, match="another huygens_ros run"):
+            DomainLease(d)
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=10)
+    with DomainLease(d):  # the kernel let go of it with the process
+        pass
+
+
+def test_a_domain_in_use_on_the_wire_is_refused_and_skipped() -> None:
+    lease = free_test_domain()
+    d = lease.domain_id
+    lease.release()
+    # What a DDS participant 0 of domain d binds (measured with `ss -uanp` here).
+    wire = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    wire.bind(("0.0.0.0", 7400 + 250 * d + 10))
+    try:
+        with pytest.raises(DomainInUse, match=f"port {7400 + 250 * d + 10} is bound"):
+            DomainLease(d)
+        assert ros_env.on_the_wire(d)
+    finally:
+        wire.close()
+    assert not ros_env.on_the_wire(d)
+
+
+def test_an_exhausted_pool_says_so(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(DomainLease, "_try", lambda self, d: "held")
+    with pytest.raises(DomainInUse, match=r"^no free ROS_DOMAIN_ID in 1\.\.101"):
+        DomainLease()

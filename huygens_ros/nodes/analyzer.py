@@ -98,6 +98,7 @@ class AnalyzerNode(Node):
         self.crossings = 0
         self.gate: list[int] | None = None
         self.clock_ns = 0
+        self.latest_ns = 0  # the latest log time of anything received
 
         # Everything is read in batches; only events (liveliness, matching) take the executor.
         self.taps = RawTaps(self)
@@ -129,6 +130,9 @@ class AnalyzerNode(Node):
 
     def _write(self, topic: str, t_ns: int, raw: bytes) -> None:
         self.counts[topic] = self.counts.get(topic, 0) + 1
+        if t_ns > self.latest_ns:
+            self.latest_ns = t_ns
+            self._moved = True
         if self.bag is not None:
             self.bag.write(topic, t_ns, raw)
 
@@ -233,6 +237,10 @@ class AnalyzerNode(Node):
 
     # -- flow control, progress, the end ---------------------------------------------------
     def watermark(self) -> float:
+        if self.expect:
+            # Playback: the player sends in log-time order, whichever topics it plays (a
+            # subset may have no motion or gate status to measure progress by).
+            return self.latest_ns / 1e9
         live = [self.motion_t[k] for k, s in enumerate(self.status)
                 if not self.lost[k] and (s is None or s.state == RUNNING)]
         mark = min(live) if live else max(self.motion_t)
@@ -273,6 +281,13 @@ class AnalyzerNode(Node):
     def finished(self) -> bool:
         if self.missing():
             return False
+        if self.expect:
+            # Playback: all the player said it would send is here, so nothing can overtake
+            # what the sequencer holds.  The statuses' own counts do not apply: they count
+            # from the run's start, the playback perhaps from an offset or without a topic.
+            self.order.gated = False
+            self._advance()
+            return True
         for k, s in enumerate(self.status):
             if self.lost[k]:
                 continue

@@ -31,7 +31,9 @@ def test_stopped_clock_lets_the_other_run_on(rigs, tmp_path: Path) -> None:
     assert counts == {"clock_1": 900, "clock_2": 300}
 
 
-def test_killed_clock_does_not_freeze_the_other(rigs, tmp_path: Path) -> None:
+def test_killed_clock_ends_the_run_naming_it(rigs, tmp_path: Path) -> None:
+    """The launcher ends a run whose node died (the survivors would otherwise run on free
+    and the summary would mix two experiments); what was measured is still reported."""
     cfg = pair_config(tmp_path / "c.yaml", 1.5e-4)
     rig = rigs("run", "--config", str(cfg), "--periods", "0", "--rate", "40",
                "--summary", str(tmp_path / "s.json"))
@@ -41,16 +43,12 @@ def test_killed_clock_does_not_freeze_the_other(rigs, tmp_path: Path) -> None:
         wait_for(lambda: obs.count("clock_2") >= 20, 60, "clock_2 knocking")
         pids = rig.children()
         os.kill(pids["clock_2"], signal.SIGKILL)
-        n1 = obs.count("clock_1")
-        # clock_1 runs on free: at 40x real time, 20 more periods within a few seconds.
-        wait_for(lambda: obs.count("clock_1") >= n1 + 20, 30, "clock_1 to run on after the kill")
-        wait_for(lambda: "lost clock_2" in rig.text, 15, "the loss to be reported")
+        code = rig.wait(30)
     finally:
         obs.close()
-    rig.proc.send_signal(signal.SIGINT)
-    code = rig.wait(60)
-    assert code != 0  # a node died: the launcher says so
-    assert "clock_2 (signal 9)" in rig.text
+    assert code == 1
+    assert "huygens-rig: node failed: clock_2 (signal 9); every node stopped" in rig.lines
+    assert json.loads((tmp_path / "s.json").read_text())["complete"] is False
     for pid in pids.values():
         status = Path(f"/proc/{pid}/status")
         assert not status.exists() or "zombie" in status.read_text()
