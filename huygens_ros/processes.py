@@ -62,11 +62,16 @@ def child_setup(*, nice: int = 0) -> Callable[[], None]:
     signal is armed in the child, so a launcher that died between fork and prctl would
     not be noticed: the parent's pid is compared afterwards.  A node started by hand
     never runs this and is not tied to anything.
+
+    SIGINT is ignored until the node's script catches it on its first line (an ignored
+    SIGINT makes Python leave it so): a Ctrl-C forwarded while the interpreter is still
+    starting can then not end in a KeyboardInterrupt traceback.
     """
     parent = os.getpid()
     libc = _LIBC
 
     def setup() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if libc is not None:
             libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
             if os.getppid() != parent:

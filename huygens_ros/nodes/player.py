@@ -114,11 +114,15 @@ def loop(node: PlayerNode, executor) -> int:  # noqa: ANN001
     # The C publishers themselves: rclpy's publish() only checks the type again (~10 % of
     # the player's time, which bounds playback speed).
     send = {t: p.handle.publish_raw for t, p in node.pubs.items()}
+    # Nothing before the start offset is sent, so the analyzer has all of it already: its
+    # first ack (of what it has, nothing yet) must not hold back a playback that starts
+    # more than a lead into the bag.
+    floor = node.start_ns / 1e9 if node.with_analyzer else -INF
     while True:
         wall0 = time.monotonic()
         for topic, _type, t_ns, raw in node.bag.messages(node.names, start_ns=node.start_ns):
             t = t_ns / 1e9
-            while t > node.ack + node.lead:
+            while t > max(node.ack, floor) + node.lead:
                 spin(executor, node, 0.05)
             if node.rate > 0.0:
                 due = wall0 + (t_ns - node.start_ns) / 1e9 / node.rate

@@ -42,6 +42,15 @@ def alive(pid: int) -> bool:
         return False
 
 
+def catches(pid: int, sig: int) -> bool:
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    mask = next(int(ln.split()[1], 16) for ln in status.splitlines() if ln.startswith("SigCgt"))
+    return bool(mask >> (sig - 1) & 1)
+
+
 def running(rig, tmp_path: Path) -> dict[str, int]:  # noqa: ANN001
     """Wait until the rig's nodes all run and the analyzer reports progress."""
     wait_for(lambda: set(rig.children()) == NODES, 60, "every node to start")
@@ -106,8 +115,11 @@ def test_any_node_ending_mid_run_ends_it(rigs, tmp_path: Path, sig: int, how: st
 def test_ctrl_c_while_nodes_start_is_quiet(rigs, tmp_path: Path) -> None:
     cfg = pair_config(tmp_path / "c.yaml", 1.5e-4)
     rig = rigs("run", "--config", str(cfg), "--periods", "0")
-    # The nodes are still importing when the launcher has started them all.
-    wait_for(lambda: len(rig.children()) == 4, 30, "the nodes' processes")
+    # Each node's interpreter handles SIGINT (its imports, about a second, are under way).
+    wait_for(lambda: len(rig.children()) == 4 and all(
+        catches(pid, signal.SIGINT) for pid in rig.children().values()), 30,
+        "the nodes' interpreters to start")
+    assert not any("running" in ln for ln in rig.lines)  # no node is past its imports
     rig.proc.send_signal(signal.SIGINT)
     assert rig.wait(60) == 130, rig.text[-2000:]
     assert "Traceback" not in rig.text and "failed" not in rig.text, rig.text[-3000:]
