@@ -27,10 +27,12 @@ class UsageError(HuygensError):
     """Bad command-line arguments (exit code 2)."""
 
 
-# Every clock is a process of its own (an rclpy participant of ~60 MB, ~0.5 s to start)
-# and each of its kicks waits on a status from every other clock, so a period costs
-# N^2 messages: on a two-core machine 16 clocks already run far slower than real time.
-MAX_CLOCKS = 16
+# Every clock is a process of its own (an rclpy participant, ~80 MB, ~0.5 s to start) and
+# each of its kicks waits on a status from every other clock, so a period costs N^2
+# messages.  On the two-core machines this project targets, 12 clocks still run (slower
+# than 2 by about 20 times) and 16 made no progress at all: the launcher refuses more
+# than 12 rather than start a run that cannot move.
+MAX_CLOCKS = 12
 INT64_MAX = 2**63 - 1
 _count = cli_args.integer(0)
 _clocks = cli_args.integer(2, MAX_CLOCKS, " (each clock is a process; N^2 messages a period)")

@@ -82,12 +82,16 @@ def test_sighup_stops_every_node_in_order(rigs, tmp_path: Path) -> None:
     rig = rigs("run", "--config", str(cfg), "--periods", "0", "--rate", "50",
                "--record", str(tmp_path / "bag"))
     pids = running(rig, tmp_path)
+    args = Path(f"/proc/{pids['analyzer']}/cmdline").read_bytes().split(b"\0")
+    params = Path(args[args.index(b"--params-file") + 1].decode())
+    assert params.exists()
     rig.proc.send_signal(signal.SIGHUP)
     assert rig.wait(60) == 129, rig.text[-2000:]
     assert not any(alive(p) for p in pids.values())
     said = [ln for ln in rig.lines if ln.startswith("huygens-rig:")][1:]
     assert said == ["huygens-rig: hangup (the terminal closed); every node stopped"], said
     assert open_bag(tmp_path / "bag").topics["/wall/impacts"].count > 20
+    assert not params.parent.exists()  # the run's temporary directory is gone
     # Its lease is free again at once.
     from huygens_ros.ros_env import DomainLease
 
