@@ -188,12 +188,13 @@ def predictions(c1: ClockParams, c2: ClockParams, values: dict[str, object]) -> 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 WHY = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated (SIGTERM)",
        signal.SIGHUP: "hangup (the terminal closed)"}
-# A producer that ended while what it feeds still ran gets this long before the run calls
-# it early: a clock's last messages may take up to 3 s to be acknowledged.
-PEER_GRACE = 5.0
+# A node that ended cleanly while its peers or sources still ran gets this long before the
+# run calls it early: a clock's last messages may take 3 s to be acknowledged, and more
+# on a loaded machine.  (A node that fails ends the run at once.)
+PEER_GRACE = 15.0
 # What the watched node may take to finish once every other node has ended: its backlog
-# is bounded by flow control.
-WATCH_GRACE = 20.0
+# is bounded by flow control, closing a long bag takes a few seconds.
+WATCH_GRACE = 60.0
 
 
 @dataclass
