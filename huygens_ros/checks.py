@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import math
 
-from huygens_ros.errors import ParameterError
+import numpy as np
+
+from huygens_ros.errors import ParameterError, SimulationError
 from huygens_ros.lockstep import check_delays
 from huygens_ros.params import SOUND_SPEED_ALUMINIUM, ClockParams
 
@@ -67,6 +69,25 @@ def clock(values: dict[str, object], core: ClockParams, *, clocks: int) -> None:
         isinstance(x, (int, float)) and math.isfinite(x) for x in positions)
     _require("positions", positions, ok, f"{clocks} finite positions on the wall (m)")
     check_delays([[abs(a - b) / sound for b in positions] for a in positions])
+    _swings(core)
+
+
+def _swings(core: ClockParams) -> None:
+    """The clock, left to itself, reaches its first kick.
+
+    One that never does (friction too strong for the escapement, or a start at rest)
+    would hold every other clock of the lockstep at t = 0 for ever.
+    """
+    from huygens_ros.pendulum import INF, Pendulum
+
+    try:
+        pendulum = Pendulum(core, rng=np.random.default_rng(0))
+    except SimulationError as e:
+        raise ParameterError("initial_phase", core.initial_phase, f"a swinging start ({e})") \
+            from None
+    if pendulum.next_kick_time() == INF:
+        raise ParameterError("mu", core.mu, f"small enough that the kick (h = {core.h:g}) keeps "
+                             "the pendulum swinging: with this friction it never kicks")
 
 
 def photogate(values: dict[str, object]) -> None:

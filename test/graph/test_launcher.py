@@ -136,6 +136,8 @@ def test_ctrl_c_while_nodes_start_is_quiet(rigs, tmp_path: Path) -> None:
     ("/**", {"coupling": [0.0, 1e-3]}, "'coupling'"),
     ("/**", {"mu": 0.0}, "'mu'"),
     ("analyzer", {"window": 0}, "'window'"),
+    ("clock_2", {"mu": 1e10}, "'mu'"),  # no kick ever: the lockstep would wait for ever
+    ("clock_2", {"mu": 0.05}, "'mu'"),
 ])
 def test_bad_values_are_refused_before_anything_starts(tmp_path: Path, option: str,
                                                        value: dict, name: str) -> None:
