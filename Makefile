@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench clean bags
+.PHONY: install demo test lint bench soak clean bags
 
 install: $(STAMP)
 
@@ -46,3 +46,7 @@ bags: install
 	  $(BIN)/huygens-rig run --config $$cfg --periods 2000 --record bags/$$name > /dev/null || exit 1; \
 	  printf '{"args": ["run", "--config", "%s", "--periods", "2000"]}\n' $$cfg > bags/$$name/made_with.json; \
 	  du -sh bags/$$name; done
+
+# The fault soak of the trust issue: short runs, each hit by one random fault (~5 min).
+soak: install
+	$(BIN)/huygens-rig bench faults --runs 45

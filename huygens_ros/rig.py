@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import json
 import math
 import os
@@ -54,6 +55,17 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="simulated/real time: 0 = as fast as possible, 1 = the rig's pace")
 
 
+# Commands whose parsers are their own: name -> (module with main(argv), help).
+DELEGATED: dict[str, tuple[str, str]] = {
+    "import": ("huygens_ros.lab.crossings_import", "a lab's photogate log as a bag"),
+    "report": ("huygens_ros.report", "print a bag's summary and draw its figures"),
+    "repair": ("huygens_ros.bag.repair", "recover a bag whose recorder was killed or whose "
+               "file was damaged"),
+    "lockmap": ("huygens_ros.lockmap", "sweep alpha and eps: where do the clocks lock?"),
+    "bench": ("huygens_ros.bench", "benchmarks: `bench core`, `bench graph`, `bench faults`"),
+}
+
+
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="huygens-rig", description=__doc__)
     ap.add_argument("--version", action="version", version=f"huygens_ros {__version__}")
@@ -76,10 +88,7 @@ def parser() -> argparse.ArgumentParser:
     play.add_argument("--loop", action="store_true")
     play.add_argument("--summary", type=Path)
     _common(play)
-    for name, help_ in (("report", "print a bag's summary and draw its figures"),
-                        ("repair", "recover a bag whose recorder was killed"),
-                        ("lockmap", "sweep alpha and eps: where do the clocks lock?"),
-                        ("bench", "benchmarks: `bench core` and `bench graph`")):
+    for name, (_module, help_) in DELEGATED.items():
         s = sub.add_parser(name, help=help_, add_help=False)
         s.add_argument("rest", nargs=argparse.REMAINDER)
     return ap
@@ -403,35 +412,9 @@ def _played_counts(bag, args: argparse.Namespace) -> dict[str, int]:  # noqa: AN
     return counts
 
 
-def cmd_repair(argv: list[str]) -> int:
-    """Like `ros2 bag reindex`: rebuild a killed recorder's bag from what reached the disk."""
-    from huygens_ros.bag.repair import repair
-
-    ap = argparse.ArgumentParser(prog="huygens-rig repair", description=cmd_repair.__doc__)
-    ap.add_argument("bag", type=Path)
-    args = ap.parse_args(argv)
-    report = repair(args.bag)
-    print(json.dumps(report, indent=2, default=str))
-    return 0
-
-
 def _delegate(command: str, rest: list[str]) -> int:
-    if command == "report":
-        from huygens_ros import report
-
-        return report.main(rest)
-    if command == "repair":
-        return cmd_repair(rest)
-    if command == "lockmap":
-        from huygens_ros import lockmap
-
-        return lockmap.main(rest)
-    from huygens_ros import bench
-
-    return bench.main(rest)
-
-
-DELEGATED = ("report", "repair", "lockmap", "bench")
+    module = importlib.import_module(DELEGATED[command][0])
+    return int(module.main(rest))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -156,7 +156,8 @@ def strike(run: Launch, kind: str, target: str, at: float, rng: random.Random) -
         if not wait_until(lambda: run.printed(r'"pairs"') or run.proc.poll() is not None, 120):
             return ""
     else:
-        wait_until(lambda: run.proc.poll() is not None, max(0.0, at - (time.monotonic() - run.start)))
+        left = at - (time.monotonic() - run.start)
+        wait_until(lambda: run.proc.poll() is not None, max(0.0, left))
     if run.proc.poll() is not None:
         return ""
     if kind in ("int-start", "int-mid", "int-end"):
@@ -321,7 +322,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"         kept in {kept}", flush=True)
     kinds = Counter(o.kind for o in outcomes)
     failed = [o for o in outcomes if o.failures]
-    print(f"faults: {len(outcomes)} runs; " + ", ".join(f"{k} {kinds[k]}" for k in KINDS if kinds[k]))
+    by_kind = ", ".join(f"{k} {kinds[k]}" for k in KINDS if kinds[k])
+    print(f"faults: {len(outcomes)} runs; {by_kind}")
     print(f"faults: {len(outcomes) - len(failed)} passed, {len(failed)} failed")
     if args.out is not None:
         args.out.write_text(json.dumps([asdict(o) for o in outcomes], indent=1))

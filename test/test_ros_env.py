@@ -7,6 +7,7 @@ import socket
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -113,7 +114,7 @@ _HOLD = textwrap.dedent("""
 """)
 
 
-def test_a_lease_holds_whatever_tmpdir_says(tmp_path) -> None:
+def test_a_lease_holds_whatever_tmpdir_says(tmp_path: Path) -> None:
     """Another process with another TMPDIR (so another lock file) still cannot take it."""
     lease = free_test_domain()
     d = lease.domain_id
