@@ -40,7 +40,7 @@ def refused(tmp_path: Path, text: str, *words: str, clocks: int = 2) -> str:
 
 
 def rig_refuses(config_path: str, *words: str) -> str:
-    """`huygens-rig run --config F` in a bounded process: one line, exit 1, no traceback."""
+    """`huygens-rig run --config F` in a bounded process: one line, exit 2, no traceback."""
 
     def bound() -> None:
         resource.setrlimit(resource.RLIMIT_AS, (LIMIT, LIMIT))
@@ -48,7 +48,7 @@ def rig_refuses(config_path: str, *words: str) -> str:
     r = subprocess.run([RIG, "run", "--config", config_path, "--periods", "1"],
                        capture_output=True, text=True, timeout=30, preexec_fn=bound)
     err = r.stderr.strip()
-    assert r.returncode == 1, (r.returncode, err[-2000:])
+    assert r.returncode == 2, (r.returncode, err[-2000:])
     assert "Traceback" not in err and len(err.splitlines()) == 1, err[-2000:]
     assert config_path in err, err
     for w in words:

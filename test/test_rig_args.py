@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from huygens_ros import rig
+from huygens_ros.errors import ParameterError
 from huygens_ros.params import ClockParams
 
 
@@ -74,9 +75,12 @@ def test_bench_core_checks_its_periods(capsys) -> None:  # noqa: ANN001
 
 
 def test_predictions_leave_out_what_theory_cannot_say() -> None:
-    """mu = 1e10 makes the formulas divide by zero: no prediction, not a traceback."""
-    c1, c2 = ClockParams(mu=1e10, omega=4.49), ClockParams(mu=1e10, omega=4.48)
-    assert "locked_delay_exact" not in rig.predictions(c1, c2, {"alpha": 7e-4})
+    """mu = 1e10 made the formulas divide by zero; such a clock is refused before theory
+    is asked, and an uncoupled pair has no locked state to predict."""
+    with pytest.raises(ParameterError, match="mu"):
+        ClockParams(mu=1e10, omega=4.49)
+    c1, c2 = ClockParams(omega=4.49), ClockParams(omega=4.48)
+    assert "locked_delay_exact" not in rig.predictions(c1, c2, {"alpha": 0.0})
     paper = rig.predictions(ClockParams(omega=4.48814), ClockParams(omega=4.48784), {})
     assert set(paper) == {"locked_delay_paper", "locked_delay_exact"}
 

@@ -130,14 +130,14 @@ def test_ctrl_c_while_nodes_start_is_quiet(rigs, tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("option, value, name", [
-    ("photogate", {"timing_uncertainty": -1.0}, "'timing_uncertainty'"),
-    ("/**", {"alpha": float("nan")}, "'alpha'"),
-    ("/**", {"sound_speed": 0.0}, "'sound_speed'"),
-    ("/**", {"coupling": [0.0, 1e-3]}, "'coupling'"),
-    ("/**", {"mu": 0.0}, "'mu'"),
-    ("analyzer", {"window": 0}, "'window'"),
-    ("clock_2", {"mu": 1e10}, "'mu'"),  # no kick ever: the lockstep would wait for ever
-    ("clock_2", {"mu": 0.05}, "'mu'"),
+    ("photogate", {"timing_uncertainty": -1.0}, "timing_uncertainty'"),
+    ("/**", {"alpha": float("nan")}, "alpha'"),
+    ("/**", {"sound_speed": 0.0}, "sound_speed'"),
+    ("/**", {"coupling": [0.0, 1e-3]}, "coupling'"),
+    ("/**", {"mu": 0.0}, "mu'"),
+    ("analyzer", {"window": 0}, "window'"),
+    ("clock_2", {"mu": 1e10}, "mu'"),  # no kick ever: the lockstep would wait for ever
+    ("clock_2", {"mu": 0.05}, "mu'"),
 ])
 def test_bad_values_are_refused_before_anything_starts(tmp_path: Path, option: str,
                                                        value: dict, name: str) -> None:
@@ -148,6 +148,7 @@ def test_bad_values_are_refused_before_anything_starts(tmp_path: Path, option: s
     r = rig_run("run", "--config", str(cfg), "--periods", "200")
     assert r.returncode == 2, r.stderr[-2000:]
     lines = r.stderr.strip().splitlines()
+    # The line names the node's parameter, e.g. 'photogate.timing_uncertainty'.
     assert len(lines) == 1 and name in lines[0] and "must be" in lines[0], r.stderr[-2000:]
     assert "ROS_DOMAIN_ID" not in r.stderr  # nothing was started
 

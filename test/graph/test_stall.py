@@ -3,11 +3,13 @@ is never passed off as an exact run; strangers on the domain are refused."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
 import subprocess
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 from conftest import BIN, Observer, env, pair_config, wait_for, write_config
@@ -78,21 +80,45 @@ def test_a_stalled_analyzer_declares_no_live_clock_lost(rigs, tmp_path: Path) ->
     assert bag_impacts(tmp_path / "bag") == core_impacts(EPS, PERIODS)
 
 
-def test_a_killed_clock_is_lost_and_the_replay_reports_the_same_loss(rigs,
-                                                                     tmp_path: Path) -> None:
-    rig, obs = paced_run(rigs, tmp_path)
-    try:
-        os.kill(rig.children()["clock_2"], signal.SIGKILL)
-        code = rig.wait(120)
-    finally:
-        obs.close()
-    assert code != 0 and "clock_2 (signal 9)" in rig.text, rig.text[-2000:]
-    live = json.loads((tmp_path / "s.json").read_text())
+@contextlib.contextmanager
+def by_hand(tmp_path: Path, cfg: Path, *run_args: str,
+            env_of: dict[str, dict[str, str]] | None = None) -> Iterator[tuple[dict, Observer]]:
+    """The run's nodes started as `ros2 run` would start them on their hosts, without the
+    launcher (which ends a run as soon as a node dies): {name: node}, and an observer."""
+    nodes, _ = plan(parser().parse_args(["run", "--config", str(cfg), *run_args]))
+    params = tmp_path / "params.yaml"
+    config.write(params, nodes)
+    with DomainLease() as lease:
+        procs = Processes({**ros_defaults(env()), "ROS_DOMAIN_ID": str(lease.domain_id)})
+        obs = None
+        try:
+            started = {name: procs.start(exe, name, params, env=(env_of or {}).get(name))
+                       for exe, name in (("analyzer", "analyzer"), ("photogate", "photogate"),
+                                         ("clock", "clock_1"), ("clock", "clock_2"))}
+            obs = Observer(lease.domain_id)
+            wait_for(lambda: obs.count("clock_2") >= 200, 60, "clock_2 knocking")
+            yield started, obs
+        finally:
+            if obs is not None:
+                obs.close()
+            procs.stop()
+
+
+def test_a_killed_clock_is_lost_and_the_replay_reports_the_same_loss(tmp_path: Path) -> None:
+    cfg = pair_config(tmp_path / "c.yaml", EPS)
+    summary, bag = tmp_path / "s.json", tmp_path / "bag"
+    with by_hand(tmp_path, cfg, "--periods", str(PERIODS), "--rate", "200",
+                 "--record", str(bag), "--summary", str(summary)) as (nodes, _obs):
+        os.kill(nodes["clock_2"].proc.pid, signal.SIGKILL)
+        wait_for(lambda: nodes["analyzer"].code is not None, 120, "the analyzer to end")
+    # Not the exact model's run any more: the analyzer says so and fails.
+    assert nodes["analyzer"].code == 4 and nodes["clock_1"].code == 0
+    live = json.loads(summary.read_text())
     (stop,) = live["stops"]
     assert stop["clock"] == "clock_2" and stop["how"] == "lost"
     assert live["exact"] is False and "clock_2" in live["reason"] and "gone" in live["reason"]
     assert live["complete"] is True  # the run reached its end, without clock_2
-    r = subprocess.run([str(BIN / "huygens-rig"), "play", str(tmp_path / "bag"), "--analyze",
+    r = subprocess.run([str(BIN / "huygens-rig"), "play", str(bag), "--analyze",
                         "--summary", str(tmp_path / "played.json")],
                        capture_output=True, text=True, env=env(), timeout=120)
     assert r.returncode != 0 and "not the exact model's" in r.stderr, r.stderr[-2000:]
@@ -109,31 +135,14 @@ def test_a_loss_elsewhere_that_comes_back_fails_the_run(tmp_path: Path, capfd) -
                        clock_1={"omega": 4.48799 + EPS},
                        clock_2={"omega": 4.48799 - EPS, "initial_phase": 0.8 * 3.14159265})
     summary = tmp_path / "s.json"
-    nodes, _ = plan(parser().parse_args(["run", "--config", str(cfg), "--periods", "2000",
-                                         "--rate", "200", "--summary", str(summary)]))
-    params = tmp_path / "params.yaml"
-    config.write(params, nodes)
-    with DomainLease() as lease:
-        procs = Processes({**ros_defaults(env()), "ROS_DOMAIN_ID": str(lease.domain_id)})
-        obs = None
-        try:
-            analyzer = procs.start("analyzer", "analyzer", params)
-            procs.start("photogate", "photogate", params)
-            procs.start("clock", "clock_1", params)
-            clock_2 = procs.start("clock", "clock_2", params,
-                                  env={"HUYGENS_HOST_KEY": "another-host"})
-            obs = Observer(lease.domain_id)
-            wait_for(lambda: obs.count("clock_2") >= 200, 60, "clock_2 knocking")
-            n1 = obs.count("clock_1")
-            # Stopped past lease + loss_timeout: clock_1 declares it lost and runs on.
-            stall(clock_2.proc.pid, 0.0, noticed=lambda: wait_for(
-                lambda: obs.count("clock_1") >= n1 + 50, 30, "clock_1 to run on without it"))
-            wait_for(lambda: analyzer.code is not None, 60, "the analyzer to end")
-        finally:
-            if obs is not None:
-                obs.close()
-            procs.stop()
-    assert analyzer.code == 4
+    with by_hand(tmp_path, cfg, "--periods", "2000", "--rate", "200", "--summary", str(summary),
+                 env_of={"clock_2": {"HUYGENS_HOST_KEY": "another-host"}}) as (nodes, obs):
+        n1 = obs.count("clock_1")
+        # Stopped past lease + loss_timeout: clock_1 declares it lost and runs on.
+        stall(nodes["clock_2"].proc.pid, 0.0, noticed=lambda: wait_for(
+            lambda: obs.count("clock_1") >= n1 + 50, 30, "clock_1 to run on without it"))
+        wait_for(lambda: nodes["analyzer"].code is not None, 60, "the analyzer to end")
+    assert nodes["analyzer"].code == 4
     out = json.loads(summary.read_text())
     assert out["exact"] is False and out["complete"] is False
     assert "another host" in out["reason"] and "declared lost but is alive" in out["reason"]

@@ -1,11 +1,8 @@
 """`huygens-rig play --analyze` on an imported (measured) bag: real processes over loopback.
 
-Expected to fail until the analyzer can take a measured bag: it releases crossings only
-when the photogate's status says they have all arrived, ends only when every clock's
-lockstep status says DONE, and acks (which pace the player) only as motion or gate progress
-comes in.  A measured bag has none of these and must not fake them; so today the analysis
-gets no crossing, and the analyzer exits 1 once the player is gone (a bag longer than the
-player's 500 s lead hangs instead, the player waiting for an ack that never comes).
+A measured bag has crossings only: no clock or gate statuses, no motion.  In playback the
+analyzer's progress is the latest time it has received and it ends when it has every
+message the player announced, so such a bag replays into the imported analysis.
 """
 
 from __future__ import annotations
@@ -24,11 +21,11 @@ from huygens_ros.lab import crossings_import, synthetic
 RIG = str(Path(sys.executable).parent / "huygens-rig")
 
 
-@pytest.mark.xfail(strict=True, reason="the analyzer needs clock and gate statuses that a "
-                                       "measured bag cannot have (see the module's docstring)")
-def test_play_analyze_on_an_imported_bag_gives_the_imported_analysis(tmp_path: Path) -> None:
-    # 300 periods: shorter than the player's lead, so a failure ends instead of hanging
-    short = {k: [s / 1e9 for s in v[:300]] for k, v in twin_stamps().items()}
+@pytest.mark.parametrize("periods", [300, 1000])
+def test_play_analyze_on_an_imported_bag_gives_the_imported_analysis(tmp_path: Path,
+                                                                     periods: int) -> None:
+    # 1000 periods (1400 s) is well past the player's 500 s flow lead: the acks must flow.
+    short = {k: [s / 1e9 for s in v[:periods]] for k, v in twin_stamps().items()}
     log = tmp_path / "short.csv"
     log.write_text(synthetic.csv_text(short))
     _, imported = crossings_import.import_files([log], tmp_path / "bag")
