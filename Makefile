@@ -39,7 +39,7 @@ bench: install
 clean:
 	rm -rf $(VENV) build *.egg-info runs
 
-# The example bags in bags/ (see bags/README.md); test/graph/test_bags.py remakes the first.
+# The example bags in bags/ (see bags/README.md); test/system/test_bags.py remakes the first.
 BAGS := fig4_eps1.5e-4:config/paper_fig4_eps1.5e-4.yaml fig4_eps3e-3:config/paper_fig4_eps3e-3.yaml fig6_stop:config/example_fig6_stop.yaml
 bags: install
 	@for b in $(BAGS); do name=$${b%%:*}; cfg=$${b#*:}; rm -rf bags/$$name; \

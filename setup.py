@@ -1,6 +1,6 @@
 from glob import glob
 
-from setuptools import Extension, setup
+from setuptools import Extension, find_packages, setup
 
 PACKAGE = "huygens_ros"
 EXECUTABLES = ["clock", "photogate", "analyzer", "player"]
@@ -8,12 +8,12 @@ EXECUTABLES = ["clock", "photogate", "analyzer", "player"]
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=[PACKAGE, f"{PACKAGE}.nodes", f"{PACKAGE}.bag", f"{PACKAGE}.lab"],
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
     # The exact event loop in C for whole runs and maps; loaded with ctypes, no Python API.
     ext_modules=[
         Extension(
-            f"{PACKAGE}._kernel",
-            sources=[f"{PACKAGE}/_kernel.c"],
+            f"{PACKAGE}.sim._kernel",
+            sources=[f"{PACKAGE}/sim/_kernel.c"],
             extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
             py_limited_api=True,
         )
@@ -34,7 +34,7 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "huygens-rig = huygens_ros.rig:main",
+            "huygens-rig = huygens_ros.cli.rig:main",
         ],
     },
 )

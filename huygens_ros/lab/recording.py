@@ -4,7 +4,7 @@ The bag holds ``/photogate/crossings`` (std_msgs/Header, stamp = crossing time, 
 = the clock) with the crossings that were kept, and what the analyzer computes from them
 (periods, delays, lock changes, the summary), so that ``report`` and ``calibrate`` take it
 like a recorded run.  Nothing the lab did not measure is in it: no impacts, motion,
-``/clock`` or statuses.  The analysis is :class:`huygens_ros.analysis.Analyzer` fed as the
+``/clock`` or statuses.  The analysis is :class:`huygens_ros.lab.analysis.Analyzer` fed as the
 analyzer node feeds it in playback (crossings in stamp order, ties by clock).
 
 The bag is written into a temporary directory beside its destination and renamed into
@@ -20,13 +20,13 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from huygens_ros.analysis import Analyzer, Output
 from huygens_ros.bag.writer import BagWriter
 from huygens_ros.errors import BagError
 from huygens_ros.lab import cdr
+from huygens_ros.lab.analysis import Analyzer, Output
 from huygens_ros.lab.cleaning import CleanClock
 
-# The rig's names and QoS (huygens_ros.topics imports rclpy; test/lab checks these agree).
+# The rig's names and QoS (huygens_ros.ros.topics imports rclpy; test/lab checks these agree).
 CROSSINGS = "/photogate/crossings"
 DELAY = "/analyzer/delay"
 LOCKED = "/analyzer/locked"

@@ -31,10 +31,9 @@ from std_msgs.msg import (
     String,
 )
 
-from huygens_ros import convert, topics
-from huygens_ros.analysis import Analyzer
 from huygens_ros.errors import ForeignMessageError, ParameterError
-from huygens_ros.lockstep import DONE, RETIRED, RUNNING, Status
+from huygens_ros.lab.analysis import Analyzer
+from huygens_ros.lab.sequencer import CROSSING, Sequencer
 from huygens_ros.nodes.common import (
     RawTaps,
     clock_names,
@@ -45,8 +44,9 @@ from huygens_ros.nodes.common import (
     spin,
 )
 from huygens_ros.nodes.watch import Watcher, foreign, went_back
-from huygens_ros.peers import LOSS_TIMEOUT, Verdict
-from huygens_ros.sequencer import CROSSING, Sequencer
+from huygens_ros.ros import convert, topics
+from huygens_ros.ros.peers import LOSS_TIMEOUT, Verdict
+from huygens_ros.sim.lockstep import DONE, RETIRED, RUNNING, Status
 
 NOT_EXACT = 4  # exit code: the run ended, but it is not the exact model's (see "reason")
 

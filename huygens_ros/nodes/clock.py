@@ -10,9 +10,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, Header, Int64, Int64MultiArray
 
-from huygens_ros import convert, topics
 from huygens_ros.errors import ForeignMessageError, ParameterError
-from huygens_ros.lockstep import DONE, ClockProcess, check_delays
 from huygens_ros.nodes.common import (
     clock_names,
     flush_publishers,
@@ -23,9 +21,11 @@ from huygens_ros.nodes.common import (
     spin,
 )
 from huygens_ros.nodes.watch import Watcher, foreign, publish_identity, went_back
-from huygens_ros.params import SOUND_SPEED_ALUMINIUM, ClockParams
-from huygens_ros.peers import LOSS_TIMEOUT
-from huygens_ros.pendulum import INF
+from huygens_ros.ros import convert, topics
+from huygens_ros.ros.peers import LOSS_TIMEOUT
+from huygens_ros.sim.lockstep import DONE, ClockProcess, check_delays
+from huygens_ros.sim.params import SOUND_SPEED_ALUMINIUM, ClockParams
+from huygens_ros.sim.pendulum import INF
 
 
 class ClockNode(Node):

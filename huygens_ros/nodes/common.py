@@ -18,7 +18,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from huygens_ros.errors import HuygensError, ParameterError
-from huygens_ros.ros_env import ros_defaults
+from huygens_ros.ros.env import ros_defaults
 
 
 def clock_names(n: int) -> list[str]:

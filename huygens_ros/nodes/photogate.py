@@ -17,12 +17,12 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Header, Int64MultiArray, String
 
-from huygens_ros import convert, topics
-from huygens_ros.lockstep import DONE, RUNNING, Status
-from huygens_ros.motion import rising_crossings
 from huygens_ros.nodes.common import clock_names, flush_publishers, param, require, run_node, spin
 from huygens_ros.nodes.watch import Watcher
-from huygens_ros.peers import LOSS_TIMEOUT
+from huygens_ros.ros import convert, topics
+from huygens_ros.ros.peers import LOSS_TIMEOUT
+from huygens_ros.sim.lockstep import DONE, RUNNING, Status
+from huygens_ros.sim.motion import rising_crossings
 
 RUNNING_GATE, DONE_GATE = 0, 2
 

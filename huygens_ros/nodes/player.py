@@ -24,10 +24,10 @@ from rclpy.qos import (
 )
 from std_msgs.msg import Int64
 
-from huygens_ros import topics
 from huygens_ros.bag.reader import open_bag
 from huygens_ros.nodes.common import flush_publishers, param, require, run_node, spin
-from huygens_ros.pendulum import INF
+from huygens_ros.ros import topics
+from huygens_ros.sim.pendulum import INF
 
 _POLICIES = {
     "history": (HistoryPolicy, {"keep_last": "KEEP_LAST", "keep_all": "KEEP_ALL"}),

@@ -1,6 +1,6 @@
 """A node's watch on its peer clocks: identities, liveliness, and when a silence is death.
 
-The policy is :class:`huygens_ros.peers.PeerWatch`; this only moves ROS events to it and
+The policy is :class:`huygens_ros.ros.peers.PeerWatch`; this only moves ROS events to it and
 says its verdicts in the node's log, one line each.
 """
 
@@ -13,8 +13,8 @@ from rclpy.event_handler import QoSLivelinessChangedInfo
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from huygens_ros import topics
-from huygens_ros.peers import SUSPECT, Identity, PeerWatch, Verdict, own_identity
+from huygens_ros.ros import topics
+from huygens_ros.ros.peers import SUSPECT, Identity, PeerWatch, Verdict, own_identity
 
 
 def publish_identity(node: Node, name: str) -> object:

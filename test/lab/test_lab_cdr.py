@@ -6,8 +6,8 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Bool, Float64, Header, String
 
-from huygens_ros import convert, topics
 from huygens_ros.lab import cdr, recording
+from huygens_ros.ros import convert, topics
 
 
 @pytest.mark.parametrize("stamp", [0, 1, 999_999_999, 1_000_000_000, 2_798_698_412_123,

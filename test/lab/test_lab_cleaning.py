@@ -9,8 +9,8 @@ from __future__ import annotations
 import pytest
 from lab_helpers import BAGS, twin_times
 
-from huygens_ros.analysis import Analyzer
 from huygens_ros.lab import cleaning
+from huygens_ros.lab.analysis import Analyzer
 from huygens_ros.lab.logs import RecordingError
 from huygens_ros.lab.synthetic import damage
 

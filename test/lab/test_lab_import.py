@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 from lab_helpers import LOCKED_BAG, ROOT, import_in_process, run_import, twin_stamps, twin_times
 
-from huygens_ros import report, topics
 from huygens_ros.bag import open_bag
 from huygens_ros.bag.writer import BagWriter
-from huygens_ros.lab import cdr, crossings_import, synthetic
+from huygens_ros.lab import cdr, crossings_import, report, synthetic
+from huygens_ros.ros import topics
 
 SIMULATED = {topics.IMPACTS, topics.CLOCK, topics.PHOTOGATE_STATUS, topics.ACK,
              *(topics.motion(c) for c in ("clock_1", "clock_2")),

@@ -1,0 +1,217 @@
+"""Trust: a stalled process is waited for, a dead one is lost, a loss that was not a death
+is never passed off as an exact run; strangers on the domain are refused."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+from conftest import BIN, Observer, env, pair_config, wait_for, write_config
+from test_rig import bag_impacts, core_impacts
+
+from huygens_ros.cli.processes import Processes
+from huygens_ros.cli.rig import parser, plan
+from huygens_ros.ros import config, convert, topics
+from huygens_ros.ros.env import DomainLease, ros_defaults
+
+EPS = 1.5e-4
+PERIODS = 1500
+
+
+def paced_run(rigs, tmp_path: Path, *extra: str):  # noqa: ANN001, ANN201
+    """A recorded run paced at 200x real time (~10 s), and an observer of its impacts."""
+    cfg = pair_config(tmp_path / "c.yaml", EPS)
+    rig = rigs("run", "--config", str(cfg), "--periods", str(PERIODS), "--rate", "200",
+               "--record", str(tmp_path / "bag"), "--summary", str(tmp_path / "s.json"), *extra)
+    wait_for(lambda: rig.domain is not None, 20, "the rig to announce its domain")
+    obs = Observer(rig.domain)
+    wait_for(lambda: obs.count("clock_2") >= 200, 60, "clock_2 knocking")
+    return rig, obs
+
+
+def stall(pid: int, seconds: float, *, noticed=None) -> None:  # noqa: ANN001
+    """SIGSTOP for `seconds` (the stall under test), SIGCONT even if the check fails."""
+    os.kill(pid, signal.SIGSTOP)
+    t0 = time.monotonic()
+    try:
+        if noticed is not None:
+            noticed()
+        wait_for(lambda: time.monotonic() - t0 >= seconds, seconds + 1, "the stall's end")
+    finally:
+        os.kill(pid, signal.SIGCONT)
+
+
+def test_a_stalled_clock_is_waited_for_and_the_run_stays_exact(rigs, tmp_path: Path) -> None:
+    rig, obs = paced_run(rigs, tmp_path)
+    try:
+        pid = rig.children()["clock_2"]
+        n1 = obs.count("clock_1")
+        stall(pid, 2.5)  # past its 1 s liveliness lease
+        # While it was stopped clock_1 could not run on (it waits in lockstep).
+        assert obs.count("clock_1") <= n1 + 2
+        assert rig.wait(120) == 0, rig.text[-2000:]
+    finally:
+        obs.close()
+    assert "lost clock_2" not in rig.text
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["stops"] == []
+    assert bag_impacts(tmp_path / "bag") == core_impacts(EPS, PERIODS)
+    assert summary["complete"] is True and summary["exact"] is True, summary["reason"]
+    assert "clock_2 silent for" in rig.text  # the others noticed, and said they wait
+
+
+def test_a_stalled_analyzer_declares_no_live_clock_lost(rigs, tmp_path: Path) -> None:
+    rig, obs = paced_run(rigs, tmp_path)
+    try:
+        stall(rig.children()["analyzer"], 5.0)
+        assert rig.wait(120) == 0, rig.text[-2000:]
+    finally:
+        obs.close()
+    assert "lost clock" not in rig.text
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["complete"] is True and summary["exact"] is True, summary["reason"]
+    assert summary["stops"] == []
+    assert bag_impacts(tmp_path / "bag") == core_impacts(EPS, PERIODS)
+
+
+@contextlib.contextmanager
+def by_hand(tmp_path: Path, cfg: Path, *run_args: str,
+            env_of: dict[str, dict[str, str]] | None = None) -> Iterator[tuple[dict, Observer]]:
+    """The run's nodes started as `ros2 run` would start them on their hosts, without the
+    launcher (which ends a run as soon as a node dies): {name: node}, and an observer."""
+    nodes, _ = plan(parser().parse_args(["run", "--config", str(cfg), *run_args]))
+    params = tmp_path / "params.yaml"
+    config.write(params, nodes)
+    with DomainLease() as lease:
+        procs = Processes({**ros_defaults(env()), "ROS_DOMAIN_ID": str(lease.domain_id)})
+        obs = None
+        try:
+            started = {name: procs.start(exe, name, params, env=(env_of or {}).get(name))
+                       for exe, name in (("analyzer", "analyzer"), ("photogate", "photogate"),
+                                         ("clock", "clock_1"), ("clock", "clock_2"))}
+            obs = Observer(lease.domain_id)
+            wait_for(lambda: obs.count("clock_2") >= 200, 60, "clock_2 knocking")
+            yield started, obs
+        finally:
+            if obs is not None:
+                obs.close()
+            procs.stop()
+
+
+def test_a_killed_clock_is_lost_and_the_replay_reports_the_same_loss(tmp_path: Path) -> None:
+    cfg = pair_config(tmp_path / "c.yaml", EPS)
+    summary, bag = tmp_path / "s.json", tmp_path / "bag"
+    with by_hand(tmp_path, cfg, "--periods", str(PERIODS), "--rate", "200",
+                 "--record", str(bag), "--summary", str(summary)) as (nodes, _obs):
+        os.kill(nodes["clock_2"].proc.pid, signal.SIGKILL)
+        wait_for(lambda: nodes["analyzer"].code is not None, 120, "the analyzer to end")
+    # Not the exact model's run any more: the analyzer says so and fails.
+    assert nodes["analyzer"].code == 4 and nodes["clock_1"].code == 0
+    live = json.loads(summary.read_text())
+    (stop,) = live["stops"]
+    assert stop["clock"] == "clock_2" and stop["how"] == "lost"
+    assert live["exact"] is False and "clock_2" in live["reason"] and "gone" in live["reason"]
+    assert live["complete"] is True  # the run reached its end, without clock_2
+    r = subprocess.run([str(BIN / "huygens-rig"), "play", str(bag), "--analyze",
+                        "--summary", str(tmp_path / "played.json")],
+                       capture_output=True, text=True, env=env(), timeout=120)
+    assert r.returncode != 0 and "not the exact model's" in r.stderr, r.stderr[-2000:]
+    played = json.loads((tmp_path / "played.json").read_text())
+    assert played == live
+
+
+def test_a_loss_elsewhere_that_comes_back_fails_the_run(tmp_path: Path, capfd) -> None:
+    """clock_2 on "another host" (a host key of its own): a lapse there cannot be checked
+    against its pid, so after loss_timeout it is lost; when it comes back the run is not
+    exact, says why, and the analyzer exits non-zero."""
+    cfg = write_config(tmp_path / "c.yaml", {"mu": 2.54e-3, "h": 0.032, "alpha": 7e-4,
+                                             "loss_timeout": 1.0},
+                       clock_1={"omega": 4.48799 + EPS},
+                       clock_2={"omega": 4.48799 - EPS, "initial_phase": 0.8 * 3.14159265})
+    summary = tmp_path / "s.json"
+    with by_hand(tmp_path, cfg, "--periods", "2000", "--rate", "200", "--summary", str(summary),
+                 env_of={"clock_2": {"HUYGENS_HOST_KEY": "another-host"}}) as (nodes, obs):
+        n1 = obs.count("clock_1")
+        # Stopped past lease + loss_timeout: clock_1 declares it lost and runs on.
+        stall(nodes["clock_2"].proc.pid, 0.0, noticed=lambda: wait_for(
+            lambda: obs.count("clock_1") >= n1 + 50, 30, "clock_1 to run on without it"))
+        wait_for(lambda: nodes["analyzer"].code is not None, 60, "the analyzer to end")
+    assert nodes["analyzer"].code == 4
+    out = json.loads(summary.read_text())
+    assert out["exact"] is False and out["complete"] is False
+    assert "another host" in out["reason"] and "declared lost but is alive" in out["reason"]
+    err = capfd.readouterr().err
+    assert "this run is not exact" in err
+
+
+def test_a_bad_analyzer_parameter_ends_the_node_at_once() -> None:
+    """The node itself, started as `ros2 run` would (the launcher refuses the value first)."""
+    from huygens_ros.cli.processes import executable
+
+    lease = DomainLease(None)
+    try:
+        t0 = time.monotonic()
+        r = subprocess.run([*executable("analyzer"), "--ros-args", "-r", "__node:=analyzer",
+                            "-p", "window:=0"], capture_output=True, text=True, timeout=60,
+                           env={**env(), "ROS_DOMAIN_ID": str(lease.domain_id)},
+                           stdin=subprocess.DEVNULL)
+        took = time.monotonic() - t0
+    finally:
+        lease.release()
+    assert r.returncode == 2 and "'window'" in r.stderr and "Traceback" not in r.stderr
+    # A process start with rclpy costs ~0.5 s; nothing waits on peers before the check.
+    assert took < 3.0, f"{took:.1f} s"
+
+
+def test_a_bad_analyzer_parameter_ends_the_run_at_once(tmp_path: Path) -> None:
+    cfg = write_config(tmp_path / "c.yaml", {}, analyzer={"window": 0})
+    t0 = time.monotonic()
+    r = subprocess.run([str(BIN / "huygens-rig"), "run", "--config", str(cfg)],
+                       capture_output=True, text=True, env=env(), timeout=60)
+    took = time.monotonic() - t0
+    assert r.returncode != 0 and "analyzer.window" in r.stderr and "Traceback" not in r.stderr
+    assert took < 6.0, f"{took:.1f} s"
+
+
+def test_a_stranger_on_the_impacts_topic_is_refused(rigs, tmp_path: Path) -> None:
+    from std_msgs.msg import Header
+
+    rig, obs = paced_run(rigs, tmp_path)
+    try:
+        pub = obs.node.create_publisher(Header, topics.IMPACTS, topics.data_qos())
+        wait_for(lambda: pub.get_subscription_count() >= 3, 20, "the rig to hear the stranger")
+        pub.publish(convert.impact_msg(0, "clock_1"))  # another rig's clock_1, from t = 0
+        code = rig.wait(60)
+    finally:
+        obs.close()
+    assert code != 0
+    lines = [ln for ln in rig.lines if "foreign message" in ln]
+    assert lines and all("/wall/impacts" in ln for ln in lines), rig.text
+    # The stranger is named once the graph has its node's name, which DDS discovery may
+    # bring after the writer itself.
+    assert all("/observer" in ln or "a node not yet named" in ln for ln in lines), rig.text
+    assert all(len(ln) < 300 and "_UNKNOWN_" not in ln for ln in lines), rig.text
+    assert "Traceback" not in rig.text
+
+
+def test_a_stranger_on_the_crossings_topic_is_refused(rigs, tmp_path: Path) -> None:
+    from std_msgs.msg import Header
+
+    rig, obs = paced_run(rigs, tmp_path)
+    try:
+        pub = obs.node.create_publisher(Header, topics.CROSSINGS, topics.data_qos())
+        wait_for(lambda: pub.get_subscription_count() >= 1, 20, "the analyzer to hear it")
+        pub.publish(convert.crossing_msg(10**9, "gate_7"))  # another lab's board
+        code = rig.wait(60)
+    finally:
+        obs.close()
+    assert code != 0
+    (line,) = [ln for ln in rig.lines if "foreign message" in ln]
+    assert "[analyzer]" in line and "/photogate/crossings" in line and "'gate_7'" in line
+    assert ("/observer" in line or "a node not yet named" in line) and "Traceback" not in rig.text
