@@ -34,7 +34,7 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "huygens-rig = huygens_ros.cli.rig:main",
+            "huygens-rig = huygens_ros.cli.main:main",
         ],
     },
 )

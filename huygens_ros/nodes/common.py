@@ -167,10 +167,20 @@ def _take(handle, msg_type: type, limit: int) -> list[bytes]:  # noqa: ANN001
     return out
 
 
+STOPPED_FLUSH = 0.5  # s: a stopped run's listeners are stopping too, or already gone
+
+
 def flush_publishers(publishers, seconds: float = 3.0) -> None:  # noqa: ANN001
-    """Give reliable subscribers the last messages before the writers disappear."""
+    """Give reliable subscribers the last messages before the writers disappear.
+
+    After a stop signal the wait is short: a live reader acks within milliseconds, and a
+    reader that is gone would hold the node past its launcher's ~2 s (the writer waits for
+    it until discovery drops it).
+    """
     from rclpy.duration import Duration
 
+    if _stop.is_set():
+        seconds = min(seconds, STOPPED_FLUSH)
     deadline = time.monotonic() + seconds
     for pub in publishers:
         left = deadline - time.monotonic()

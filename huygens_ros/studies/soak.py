@@ -105,6 +105,16 @@ def tagged(tag: str) -> dict[str, int]:
     return out
 
 
+def catches_hup(pid: int) -> bool:
+    """The launcher's entry point has its stop handler (it takes SIGHUP, Python does not)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    caught = next(int(ln.split()[1], 16) for ln in status.splitlines() if ln.startswith("SigCgt"))
+    return bool(caught >> (signal.SIGHUP - 1) & 1)
+
+
 def wait_until(cond: Callable[[], bool], timeout: float, poll: float = 0.02) -> bool:
     deadline = time.monotonic() + timeout
     while not cond():
@@ -148,9 +158,11 @@ def strike(run: Launch, kind: str, target: str, at: float, rng: random.Random) -
     what was hit, '' if the run had ended before it."""
     if kind == "none":
         return "-"
-    if kind != "int-start":
+    if kind == "int-start":
+        wait_until(lambda: catches_hup(run.proc.pid) or run.proc.poll() is not None, 30)
+    else:
         wait_until(lambda: len(run.nodes()) == len(NODES) or run.proc.poll() is not None, 60)
-        at += time.monotonic() - run.start
+    at += time.monotonic() - run.start
     if kind == "int-end":
         # During shutdown: once the summary has been printed, the nodes are closing.
         if not wait_until(lambda: run.printed(r'"pairs"') or run.proc.poll() is not None, 120):
@@ -246,6 +258,8 @@ def one_run(k: int, *, periods: int, seed: int, rate: float, workdir: Path,
     duration = periods * 1.4 / rate  # of the paced run, start-up excluded
     # Start-up faults count from the launch, the others from when every node is up.
     at = rng.uniform(0.0, 1.0) if kind == "int-start" else rng.uniform(0.1, 0.8 * duration)
+    # Start-up: from when the entry point has its handler (Python's own start-up, a few
+    # tens of ms, is before any of this project's code runs).
     run_seed = rng.randrange(1, 2**31)
     cfg = write_config(workdir / f"run{k}.yaml", run_seed)
     bag = workdir / f"bag{k}"
@@ -279,8 +293,8 @@ def one_run(k: int, *, periods: int, seed: int, rate: float, workdir: Path,
     if "Traceback" in run.text():
         out.failures.append("a traceback was printed")
     got = read_impacts(bag, out.failures) if bag.exists() else None
-    if got is None and not out.failures and kind not in ("int-start", "kill-launcher"):
-        out.failures.append("no bag")
+    if got is None and not out.failures and out.code == 0:
+        out.failures.append("no bag")  # a run stopped before the recorder opened has none
     if got is not None:
         out.impacts = sum(len(v) for v in got.values())
         whole = out.code == 0

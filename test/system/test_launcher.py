@@ -116,6 +116,16 @@ def test_any_node_ending_mid_run_ends_it(rigs, tmp_path: Path, sig: int, how: st
     assert not any(alive(p) for p in pids.values())
 
 
+def test_ctrl_c_while_the_launcher_imports_is_quiet(rigs, tmp_path: Path) -> None:
+    rig = rigs("run", "--periods", "0")
+    # The entry point's handler is in place (it takes SIGHUP with SIGINT and SIGTERM:
+    # Python itself handles only SIGINT) before the launcher's own imports begin.
+    wait_for(lambda: catches(rig.proc.pid, signal.SIGHUP), 30, "the entry point's handler")
+    rig.proc.send_signal(signal.SIGINT)
+    assert rig.wait(60) == 130, rig.text[-2000:]
+    assert "Traceback" not in rig.text and "failed" not in rig.text, rig.text[-3000:]
+
+
 def test_ctrl_c_while_nodes_start_is_quiet(rigs, tmp_path: Path) -> None:
     cfg = pair_config(tmp_path / "c.yaml", 1.5e-4)
     rig = rigs("run", "--config", str(cfg), "--periods", "0")
