@@ -44,7 +44,7 @@ from huygens_ros.nodes.common import (
     spin,
 )
 from huygens_ros.nodes.watch import Watcher, foreign, went_back
-from huygens_ros.ros import convert, topics
+from huygens_ros.ros import convert, qos, topics
 from huygens_ros.ros.peers import LOSS_TIMEOUT, Verdict
 from huygens_ros.sim.lockstep import DONE, RETIRED, RUNNING, Status
 
@@ -86,11 +86,11 @@ class AnalyzerNode(Node):
         if self.record:
             self._open_bag(lease)
 
-        data, status = topics.data_qos(), topics.status_qos(lease)
+        data, status = qos.data_qos(), qos.status_qos(lease)
         self.pubs = {
-            topics.LOCKED: self.create_publisher(Bool, topics.LOCKED, topics.latched_qos()),
-            topics.SUMMARY: self.create_publisher(String, topics.SUMMARY, topics.latched_qos()),
-            topics.ACK: self.create_publisher(Int64, topics.ACK, topics.latched_qos()),
+            topics.LOCKED: self.create_publisher(Bool, topics.LOCKED, qos.latched_qos()),
+            topics.SUMMARY: self.create_publisher(String, topics.SUMMARY, qos.latched_qos()),
+            topics.ACK: self.create_publisher(Int64, topics.ACK, qos.latched_qos()),
             topics.EVENTS: self.create_publisher(String, topics.EVENTS, data),
         }
         # Per-period outputs go on the wire only while someone listens (as image_transport
@@ -122,7 +122,7 @@ class AnalyzerNode(Node):
         self.taps = RawTaps(self)
         self.taps.add(Header, topics.IMPACTS, self.on_impact, data)
         self.taps.add(Header, topics.CROSSINGS, self.on_crossing, data)
-        self.taps.add(Clock, topics.CLOCK, self.on_clock, topics.clock_qos())
+        self.taps.add(Clock, topics.CLOCK, self.on_clock, qos.clock_qos())
         for k, name in enumerate(self.names):
             events = None if self.watcher is None else SubscriptionEventCallbacks(
                 liveliness=self.watcher.liveliness(k))

@@ -21,7 +21,7 @@ from huygens_ros.nodes.common import (
     spin,
 )
 from huygens_ros.nodes.watch import Watcher, foreign, publish_identity, went_back
-from huygens_ros.ros import convert, topics
+from huygens_ros.ros import convert, qos, topics
 from huygens_ros.ros.peers import LOSS_TIMEOUT
 from huygens_ros.sim.lockstep import DONE, ClockProcess, check_delays
 from huygens_ros.sim.params import SOUND_SPEED_ALUMINIUM, ClockParams
@@ -99,11 +99,11 @@ class ClockNode(Node):
                                loss_timeout=loss_timeout, done=self._peer_done)
         self.last_stamp = [-1] * n
         self.refused: str | None = None  # a stranger's message, refused
-        data, status = topics.data_qos(), topics.status_qos(lease)
+        data, status = qos.data_qos(), qos.status_qos(lease)
         self.pub_impact = self.create_publisher(Header, topics.IMPACTS, data)
         self.pub_status = self.create_publisher(Int64MultiArray, topics.lockstep(me), status)
         self.pub_motion = self.create_publisher(Float64MultiArray, topics.motion(me), data)
-        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.clock_qos())
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, qos.clock_qos())
         # Who must be listening before the first kick, or it would be lost (volatile QoS).
         a, g = int(with_analyzer), int(with_photogate)
         self.expected = {
@@ -123,7 +123,7 @@ class ClockNode(Node):
             )
         self.ack = -INF if with_analyzer else INF
         if with_analyzer:
-            self.create_subscription(Int64, topics.ACK, self.on_ack, topics.latched_qos())
+            self.create_subscription(Int64, topics.ACK, self.on_ack, qos.latched_qos())
         self.kicks_sent = 0
         self.motion_sent = 0
         self.callbacks = 0

@@ -19,7 +19,7 @@ from std_msgs.msg import Float64MultiArray, Header, Int64MultiArray, String
 
 from huygens_ros.nodes.common import clock_names, flush_publishers, param, require, run_node, spin
 from huygens_ros.nodes.watch import Watcher
-from huygens_ros.ros import convert, topics
+from huygens_ros.ros import convert, qos, topics
 from huygens_ros.ros.peers import LOSS_TIMEOUT
 from huygens_ros.sim.lockstep import DONE, RUNNING, Status
 from huygens_ros.sim.motion import rising_crossings
@@ -54,9 +54,9 @@ class PhotogateNode(Node):
         self.status: list[Status | None] = [None] * n
         self.lost = [False] * n
         self.crossings = 0
-        self.pub = self.create_publisher(Header, topics.CROSSINGS, topics.data_qos())
+        self.pub = self.create_publisher(Header, topics.CROSSINGS, qos.data_qos())
         self.pub_status = self.create_publisher(
-            Int64MultiArray, topics.PHOTOGATE_STATUS, topics.status_qos(lease))
+            Int64MultiArray, topics.PHOTOGATE_STATUS, qos.status_qos(lease))
         self._queue: list[tuple[int, Header]] = []
         self.sent = [0] * n
         # With an analyzer, its word on a loss is the one that counts: its stop must be in
@@ -65,15 +65,15 @@ class PhotogateNode(Node):
             self, self.names, me=None, lease=lease, loss_timeout=loss_timeout,
             done=self._done)
         if self.with_analyzer:
-            self.create_subscription(String, topics.EVENTS, self.on_event, topics.data_qos())
+            self.create_subscription(String, topics.EVENTS, self.on_event, qos.data_qos())
         for k, name in enumerate(self.names):
             self.create_subscription(Float64MultiArray, topics.motion(name), self._motion_cb(k),
-                                     topics.data_qos())
+                                     qos.data_qos())
             events = None if self.watcher is None else SubscriptionEventCallbacks(
                 liveliness=self.watcher.liveliness(k))
             self.create_subscription(
                 Int64MultiArray, topics.lockstep(name), self._status_cb(k),
-                topics.status_qos(lease), raw=True, event_callbacks=events)
+                qos.status_qos(lease), raw=True, event_callbacks=events)
         self.done = False
         self._next_report = 0.0
 

@@ -26,7 +26,7 @@ from std_msgs.msg import Int64
 
 from huygens_ros.bag.reader import open_bag
 from huygens_ros.nodes.common import flush_publishers, param, require, run_node, spin
-from huygens_ros.ros import topics
+from huygens_ros.ros import qos, topics
 from huygens_ros.sim.pendulum import INF
 
 _POLICIES = {
@@ -42,7 +42,7 @@ _POLICIES = {
 def qos_of(recorded: list[dict]) -> QoSProfile:
     """The recorded offered QoS (rosbag2 metadata form) as a publisher profile."""
     if not recorded:
-        return topics.data_qos()
+        return qos.data_qos()
     r = recorded[0]
     kw: dict[str, object] = {"depth": max(1, int(r.get("depth", 0)) or topics.DEPTH)}
     for key, (enum, names) in _POLICIES.items():
@@ -93,7 +93,7 @@ class PlayerNode(Node):
         }
         self.ack = -INF if self.with_analyzer else INF
         if self.with_analyzer:
-            self.create_subscription(Int64, topics.ACK, self.on_ack, topics.latched_qos())
+            self.create_subscription(Int64, topics.ACK, self.on_ack, qos.latched_qos())
         self.published = 0
 
     def on_ack(self, msg: Int64) -> None:

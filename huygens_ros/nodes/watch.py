@@ -13,13 +13,13 @@ from rclpy.event_handler import QoSLivelinessChangedInfo
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from huygens_ros.ros import topics
+from huygens_ros.ros import qos, topics
 from huygens_ros.ros.peers import SUSPECT, Identity, PeerWatch, Verdict, own_identity
 
 
 def publish_identity(node: Node, name: str) -> object:
     """Latched, so a watcher that joins late still learns where this process runs."""
-    pub = node.create_publisher(String, topics.identity(name), topics.latched_qos())
+    pub = node.create_publisher(String, topics.identity(name), qos.latched_qos())
     pub.publish(String(data=own_identity().to_json()))
     return pub
 
@@ -36,7 +36,7 @@ class Watcher:
         self.done = done
         self.on_revived = on_revived
         self._subs = [node.create_subscription(String, topics.identity(name),
-                                               self._identity_cb(k), topics.latched_qos())
+                                               self._identity_cb(k), qos.latched_qos())
                       for k, name in enumerate(self.names) if k != me]
 
     def _identity_cb(self, k: int) -> Callable[[String], None]:

@@ -1,15 +1,12 @@
-"""Topic names, message types and QoS of the graph (the README's table is this file)."""
+"""Topic names, message types and the QoS records of the graph (the README's table is
+this file).  Pure: the rclpy QoS profiles these records describe are built in
+:mod:`huygens_ros.ros.qos`.
+"""
 
 from __future__ import annotations
 
-from rclpy.duration import Duration
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    LivelinessPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-)
+import re
+from typing import Any
 
 IMPACTS = "/wall/impacts"
 CROSSINGS = "/photogate/crossings"
@@ -51,60 +48,47 @@ def delay(clock: str) -> str:
     return DELAY if clock == "clock_2" else f"/analyzer/{clock}/delay"
 
 
-def data_qos() -> QoSProfile:
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
-        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
-    )
+# What the report takes from a bag by name: the clock a topic belongs to is group 1
+# (none for DELAY, the paper's pair).
+DELAY_PATTERN = re.compile(r"^/analyzer/(?:([^/]+)/)?delay$")
+PERIOD_PATTERN = re.compile(r"^/analyzer/([^/]+)/period$")
+MOTION_PATTERN = re.compile(r"^/([^/]+)/motion$")
 
-
-def status_qos(lease: float) -> QoSProfile:
-    """Statuses carry liveliness: a killed peer is noticed within `lease` seconds."""
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
-        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
-        liveliness=LivelinessPolicy.AUTOMATIC,
-        liveliness_lease_duration=Duration(nanoseconds=int(lease * 1e9)),
-    )
-
-
-def latched_qos() -> QoSProfile:
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=1,
-        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    )
-
-
-def clock_qos() -> QoSProfile:
-    # rosgraph's /clock is usually best effort; reliable here so a bag holds every tick.
-    return data_qos()
+HEADER = "std_msgs/msg/Header"
+FLOAT64 = "std_msgs/msg/Float64"
+FLOAT64_ARRAY = "std_msgs/msg/Float64MultiArray"
+INT64 = "std_msgs/msg/Int64"
+INT64_ARRAY = "std_msgs/msg/Int64MultiArray"
+BOOL = "std_msgs/msg/Bool"
+STRING = "std_msgs/msg/String"
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 
 
 def graph_topics(clocks: list[str]) -> dict[str, str]:
     """Every topic of the graph and its type, as recorded in bags."""
     t = {
-        IMPACTS: "std_msgs/msg/Header",
-        CROSSINGS: "std_msgs/msg/Header",
-        PHOTOGATE_STATUS: "std_msgs/msg/Int64MultiArray",
-        CLOCK: "rosgraph_msgs/msg/Clock",
-        DELAY: "std_msgs/msg/Float64",
-        LOCKED: "std_msgs/msg/Bool",
-        SUMMARY: "std_msgs/msg/String",
-        ACK: "std_msgs/msg/Int64",
-        EVENTS: "std_msgs/msg/String",
+        IMPACTS: HEADER,
+        CROSSINGS: HEADER,
+        PHOTOGATE_STATUS: INT64_ARRAY,
+        CLOCK: CLOCK_TYPE,
+        DELAY: FLOAT64,
+        LOCKED: BOOL,
+        SUMMARY: STRING,
+        ACK: INT64,
+        EVENTS: STRING,
     }
     for c in clocks:
-        t[lockstep(c)] = "std_msgs/msg/Int64MultiArray"
-        t[motion(c)] = "std_msgs/msg/Float64MultiArray"
-        t[period(c)] = "std_msgs/msg/Float64"
+        t[lockstep(c)] = INT64_ARRAY
+        t[motion(c)] = FLOAT64_ARRAY
+        t[period(c)] = FLOAT64
         if c != "clock_1":
-            t[delay(c)] = "std_msgs/msg/Float64"
+            t[delay(c)] = FLOAT64
     return t
 
 
 def deterministic_topics(clocks: list[str]) -> set[str]:
     """Topics whose content is fixed by the seed (not by the machine's timing)."""
-    out = {IMPACTS, CROSSINGS, CLOCK, DELAY, LOCKED}
+    out: set[str] = {IMPACTS, CROSSINGS, CLOCK, DELAY, LOCKED}
     for c in clocks:
         out |= {motion(c), period(c)} | ({delay(c)} if c != "clock_1" else set())
     return out
@@ -113,7 +97,7 @@ def deterministic_topics(clocks: list[str]) -> set[str]:
 _FOREVER = {"sec": 9223372036, "nsec": 854775807}
 
 
-def qos_record(topic: str, lease: float) -> list[dict]:
+def qos_record(topic: str, lease: float) -> list[dict[str, Any]]:
     """The QoS a topic is offered with, as rosbag2 stores it (metadata v9, string enums)."""
     status = topic.endswith("/lockstep") or topic == PHOTOGATE_STATUS
     latched = topic in (LOCKED, SUMMARY, ACK)

@@ -29,12 +29,12 @@ def _pong() -> None:
     from std_msgs.msg import Float64
 
     from huygens_ros.nodes.common import make_executor
-    from huygens_ros.ros import topics
+    from huygens_ros.ros import qos
 
     rclpy.init()
     node = rclpy.create_node("pong")
-    pub = node.create_publisher(Float64, PONG, topics.data_qos())
-    node.create_subscription(Float64, PING, pub.publish, topics.data_qos())
+    pub = node.create_publisher(Float64, PONG, qos.data_qos())
+    node.create_subscription(Float64, PING, pub.publish, qos.data_qos())
     ex = make_executor()
     ex.add_node(node)
     try:
@@ -49,7 +49,7 @@ def round_trip(n: int, env: dict[str, str]) -> float:
     import rclpy
     from std_msgs.msg import Float64
 
-    from huygens_ros.ros import topics
+    from huygens_ros.ros import qos
 
     peer = subprocess.Popen([sys.executable, "-m", "huygens_ros.studies.bench", "_pong"], env=env)
     ctx = rclpy.Context()
@@ -57,8 +57,8 @@ def round_trip(n: int, env: dict[str, str]) -> float:
     try:
         node = rclpy.create_node("ping", context=ctx)
         got = []
-        pub = node.create_publisher(Float64, PING, topics.data_qos())
-        node.create_subscription(Float64, PONG, lambda m: got.append(m.data), topics.data_qos())
+        pub = node.create_publisher(Float64, PING, qos.data_qos())
+        node.create_subscription(Float64, PONG, lambda m: got.append(m.data), qos.data_qos())
         ex = make_executor_for(ctx)
         ex.add_node(node)
         deadline = time.monotonic() + 30

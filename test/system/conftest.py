@@ -156,7 +156,7 @@ class Observer:
         from rclpy.executors import SingleThreadedExecutor
         from std_msgs.msg import Header
 
-        from huygens_ros.ros import topics
+        from huygens_ros.ros import qos, topics
 
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain)
@@ -168,7 +168,7 @@ class Observer:
         self.node.create_subscription(
             Header, topics.IMPACTS,
             lambda m: self.impacts.append((m.frame_id, m.stamp.sec * 10**9 + m.stamp.nanosec)),
-            topics.data_qos())
+            qos.data_qos())
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self._stop = False
@@ -177,11 +177,11 @@ class Observer:
 
     def listen(self, topic: str, msg_type: type) -> list:
         """Also record `topic`'s `data` values (volatile: from when it matched on)."""
-        from huygens_ros.ros import topics
+        from huygens_ros.ros import qos
 
         got: list = []
         self.node.create_subscription(msg_type, topic, lambda m: got.append(m.data),
-                                      topics.data_qos())
+                                      qos.data_qos())
         return got
 
     def _spin(self) -> None:

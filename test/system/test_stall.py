@@ -17,7 +17,7 @@ from test_rig import bag_impacts, core_impacts
 
 from huygens_ros.cli.processes import Processes
 from huygens_ros.cli.rig import parser, plan
-from huygens_ros.ros import config, convert, topics
+from huygens_ros.ros import config, convert, qos, topics
 from huygens_ros.ros.env import DomainLease, ros_defaults
 
 EPS = 1.5e-4
@@ -184,7 +184,7 @@ def test_a_stranger_on_the_impacts_topic_is_refused(rigs, tmp_path: Path) -> Non
 
     rig, obs = paced_run(rigs, tmp_path)
     try:
-        pub = obs.node.create_publisher(Header, topics.IMPACTS, topics.data_qos())
+        pub = obs.node.create_publisher(Header, topics.IMPACTS, qos.data_qos())
         wait_for(lambda: pub.get_subscription_count() >= 3, 20, "the rig to hear the stranger")
         pub.publish(convert.impact_msg(0, "clock_1"))  # another rig's clock_1, from t = 0
         code = rig.wait(60)
@@ -205,7 +205,7 @@ def test_a_stranger_on_the_crossings_topic_is_refused(rigs, tmp_path: Path) -> N
 
     rig, obs = paced_run(rigs, tmp_path)
     try:
-        pub = obs.node.create_publisher(Header, topics.CROSSINGS, topics.data_qos())
+        pub = obs.node.create_publisher(Header, topics.CROSSINGS, qos.data_qos())
         wait_for(lambda: pub.get_subscription_count() >= 1, 20, "the analyzer to hear it")
         pub.publish(convert.crossing_msg(10**9, "gate_7"))  # another lab's board
         code = rig.wait(60)
