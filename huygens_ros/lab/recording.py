@@ -22,45 +22,15 @@ from typing import Any
 
 from huygens_ros.bag.writer import BagWriter
 from huygens_ros.errors import BagError
-from huygens_ros.lab import cdr
 from huygens_ros.lab.analysis import Analyzer, Output
 from huygens_ros.lab.cleaning import CleanClock
+from huygens_ros.ros import cdr, topics
+from huygens_ros.ros.topics import BOOL, CROSSINGS, FLOAT64, HEADER, LOCKED, STRING, SUMMARY
 
-# The rig's names and QoS (huygens_ros.ros.topics imports rclpy; test/lab checks these agree).
-CROSSINGS = "/photogate/crossings"
-DELAY = "/analyzer/delay"
-LOCKED = "/analyzer/locked"
-SUMMARY = "/analyzer/summary"
-DEPTH = 2000
-HEADER, FLOAT64, BOOL, STRING = (f"std_msgs/msg/{t}" for t in ("Header", "Float64", "Bool",
-                                                               "String"))
-_FOREVER = {"sec": 9223372036, "nsec": 854775807}
 # An imported bag is written in one go: no chunk needs closing early for a crash's sake.
 _NEVER_NS = 2**62
-
-
-def period_topic(clock: str) -> str:
-    return f"/analyzer/{clock}/period"
-
-
-def delay_topic(clock: str) -> str:
-    return DELAY if clock == "clock_2" else f"/analyzer/{clock}/delay"
-
-
-def qos(topic: str) -> list[dict[str, Any]]:
-    """The QoS the rig offers `topic` with, as rosbag2 records it."""
-    latched = topic in (LOCKED, SUMMARY)
-    return [{
-        "history": "keep_last",
-        "depth": 1 if latched else DEPTH,
-        "reliability": "reliable",
-        "durability": "transient_local" if latched else "volatile",
-        "deadline": dict(_FOREVER),
-        "lifespan": dict(_FOREVER),
-        "liveliness": "automatic",
-        "liveliness_lease_duration": dict(_FOREVER),
-        "avoid_ros_namespace_conventions": False,
-    }]
+# No topic of an imported bag carries liveliness: the lease is in none of their records.
+_LEASE = 1.0
 
 
 def stamp_ns(t: float) -> int:
@@ -71,9 +41,9 @@ def stamp_ns(t: float) -> int:
 def topics_of(names: list[str]) -> dict[str, str]:
     out = {CROSSINGS: HEADER}
     for name in names:
-        out[period_topic(name)] = FLOAT64
+        out[topics.period(name)] = FLOAT64
     for name in names[1:]:
-        out[delay_topic(name)] = FLOAT64
+        out[topics.delay(name)] = FLOAT64
     out[LOCKED] = BOOL
     out[SUMMARY] = STRING
     return out
@@ -87,22 +57,22 @@ def _ordered(clocks: list[CleanClock]) -> list[tuple[int, int]]:
 def _encoded(out: Output) -> tuple[str, int, bytes]:
     t = int(round(out.t * 1e9))
     if out.kind == "locked":
-        return LOCKED, t, cdr.boolean(bool(out.value))
+        return LOCKED, t, cdr.pack_bool(bool(out.value))
     assert out.clock is not None
-    topic = period_topic(out.clock) if out.kind == "period" else delay_topic(out.clock)
-    return topic, t, cdr.float64(float(out.value))
+    topic = topics.period(out.clock) if out.kind == "period" else topics.delay(out.clock)
+    return topic, t, cdr.pack_float64(float(out.value))
 
 
 def _write_run(bag: BagWriter, clocks: list[CleanClock], *, window: int,
                run_info: dict[str, Any]) -> dict[str, Any]:
     names = [c.name for c in clocks]
     for topic, msgtype in topics_of(names).items():
-        bag.add_topic(topic, msgtype, qos=qos(topic))
+        bag.add_topic(topic, msgtype, qos=topics.qos_record(topic, _LEASE))
     analysis = Analyzer(names, window=window, predictions=run_info.get("predictions") or {})
     counts: dict[str, int] = {}
     end = 0
     for stamp, k in _ordered(clocks):
-        bag.write(CROSSINGS, stamp, cdr.header(stamp, names[k]))
+        bag.write(CROSSINGS, stamp, cdr.pack_header(stamp, names[k]))
         counts[CROSSINGS] = counts.get(CROSSINGS, 0) + 1
         end = max(end, stamp)
         for out in analysis.add_crossing(names[k], stamp / 1e9):
@@ -113,7 +83,7 @@ def _write_run(bag: BagWriter, clocks: list[CleanClock], *, window: int,
     summary["complete"] = True
     summary["run"] = run_info
     summary["messages"] = dict(sorted(counts.items()))
-    bag.write(SUMMARY, end, cdr.string(json.dumps(summary, sort_keys=False)))
+    bag.write(SUMMARY, end, cdr.pack_string(json.dumps(summary, sort_keys=False)))
     return summary
 
 

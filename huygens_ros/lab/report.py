@@ -18,11 +18,9 @@ import argparse
 import json
 import math
 import os
-import re
-import struct
 import sys
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -30,14 +28,21 @@ import numpy as np
 
 from huygens_ros.bag import BagReader, deserialize, open_bag
 from huygens_ros.errors import BagError
+from huygens_ros.ros import cdr
+from huygens_ros.ros.topics import (
+    BOOL,
+    DELAY_PATTERN,
+    FLOAT64,
+    FLOAT64_ARRAY,
+    LOCKED,
+    MOTION_PATTERN,
+    PERIOD_PATTERN,
+    STRING,
+    SUMMARY,
+)
+from huygens_ros.sim.motion import ARC_FIELDS
 
 PROG = "huygens-rig report"
-SUMMARY_TOPIC = "/analyzer/summary"
-LOCKED_TOPIC = "/analyzer/locked"
-_DELAY = re.compile(r"^/analyzer/(?:([^/]+)/)?delay$")
-_PERIOD = re.compile(r"^/analyzer/([^/]+)/period$")
-_MOTION = re.compile(r"^/([^/]+)/motion$")
-ARC_FIELDS = 6  # t0, t1, centre, q0, v0, omega
 # Half-swings, kicks and the neighbours' impulses: a cycle has a handful of arcs.
 ARCS_PER_CYCLE = 40
 SECONDS_PER_NS = 1e-9
@@ -140,15 +145,19 @@ def report(bag_path: Path, *, out: Path | None = None, cycles: int = 5) -> list[
 # -- reading ---------------------------------------------------------------------------
 
 
-_CDR_LE = b"\x00\x01"
-_SCALARS = {"std_msgs/msg/Float64": struct.Struct("<d"), "std_msgs/msg/Bool": struct.Struct("<?")}
+_SCALARS: dict[str, Callable[[bytes], float | bool]] = {
+    FLOAT64: cdr.parse_float64, BOOL: cdr.parse_bool,
+}
 
 
 def _value(msgtype: str, raw: bytes) -> Any:
     """A message's ``data`` field; scalars straight from little-endian CDR (~0.6 us, not 11)."""
-    scalar = _SCALARS.get(msgtype)
-    if scalar is not None and raw[:2] == _CDR_LE and len(raw) >= 4 + scalar.size:
-        return scalar.unpack_from(raw, 4)[0]
+    parse = _SCALARS.get(msgtype)
+    if parse is not None:
+        try:
+            return parse(raw)
+        except ValueError:
+            pass  # not little endian, or short: rclpy has the last word
     return deserialize(msgtype, raw).data
 
 
@@ -160,30 +169,30 @@ def _collect(bag: BagReader) -> dict[str, Any]:
     wanted: list[str] = []
     summary: tuple[float, str] | None = None
     for topic, info in bag.topics.items():
-        if (m := _DELAY.match(topic)) and info.msgtype == "std_msgs/msg/Float64":
+        if (m := DELAY_PATTERN.match(topic)) and info.msgtype == FLOAT64:
             delays[m[1] or "delay"] = ([], [])
             wanted.append(topic)
-        elif (m := _PERIOD.match(topic)) and info.msgtype == "std_msgs/msg/Float64":
+        elif (m := PERIOD_PATTERN.match(topic)) and info.msgtype == FLOAT64:
             periods[m[1]] = ([], [])
             wanted.append(topic)
-        elif (m := _MOTION.match(topic)) and info.msgtype == "std_msgs/msg/Float64MultiArray":
+        elif (m := MOTION_PATTERN.match(topic)) and info.msgtype == FLOAT64_ARRAY:
             motion_topics[m[1]] = topic
-        elif topic == SUMMARY_TOPIC and info.msgtype == "std_msgs/msg/String":
+        elif topic == SUMMARY and info.msgtype == STRING:
             wanted.append(topic)
-        elif topic == LOCKED_TOPIC and info.msgtype == "std_msgs/msg/Bool":
+        elif topic == LOCKED and info.msgtype == BOOL:
             wanted.append(topic)
     if wanted:
         for topic, msgtype, t_ns, raw in bag.messages(wanted):
             t = t_ns * SECONDS_PER_NS
-            if topic == SUMMARY_TOPIC:
+            if topic == SUMMARY:
                 summary = (t, _value(msgtype, raw))
-            elif topic == LOCKED_TOPIC:
+            elif topic == LOCKED:
                 locked.setdefault("delay", []).append((t, bool(_value(msgtype, raw))))
-            elif m := _DELAY.match(topic):
+            elif m := DELAY_PATTERN.match(topic):
                 series = delays[m[1] or "delay"]
                 series[0].append(t)
                 series[1].append(float(_value(msgtype, raw)))
-            elif m := _PERIOD.match(topic):
+            elif m := PERIOD_PATTERN.match(topic):
                 series = periods[m[1]]
                 series[0].append(t)
                 series[1].append(float(_value(msgtype, raw)))
@@ -275,7 +284,7 @@ def _print_overview(bag: BagReader, data: dict[str, Any]) -> None:
         return
     t, text = data["summary"]
     parsed = _parse_summary(data)
-    print(f"summary (last {SUMMARY_TOPIC}, at t = {t:.3f} s):")
+    print(f"summary (last {SUMMARY}, at t = {t:.3f} s):")
     print(json.dumps(parsed, indent=2, sort_keys=False) if parsed is not None else text)
 
 

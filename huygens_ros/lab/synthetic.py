@@ -28,8 +28,8 @@ from pathlib import Path
 
 from huygens_ros.bag.reader import open_bag
 from huygens_ros.errors import HuygensError
-from huygens_ros.lab import cdr
-from huygens_ros.lab.recording import CROSSINGS
+from huygens_ros.ros import cdr
+from huygens_ros.ros.topics import CROSSINGS
 
 
 def twin_crossings(bag: str | Path) -> dict[int, list[int]]:

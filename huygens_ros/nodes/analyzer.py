@@ -44,9 +44,10 @@ from huygens_ros.nodes.common import (
     spin,
 )
 from huygens_ros.nodes.watch import Watcher, foreign, went_back
-from huygens_ros.ros import convert, qos, topics
+from huygens_ros.ros import cdr, convert, qos, topics
+from huygens_ros.ros.gate_status import GateStatus
 from huygens_ros.ros.peers import LOSS_TIMEOUT, Verdict
-from huygens_ros.sim.lockstep import DONE, RETIRED, RUNNING, Status
+from huygens_ros.sim.lockstep import ClockState, Status
 
 NOT_EXACT = 4  # exit code: the run ended, but it is not the exact model's (see "reason")
 
@@ -114,7 +115,7 @@ class AnalyzerNode(Node):
         self.motion = [0] * n
         self.motion_t = [0.0] * n
         self.crossings = 0
-        self.gate: list[int] | None = None
+        self.gate: GateStatus | None = None
         self.clock_ns = 0
         self.latest_ns = 0  # the latest log time of anything received
 
@@ -192,7 +193,7 @@ class AnalyzerNode(Node):
         return k
 
     def on_impact(self, raw: bytes) -> None:
-        name, stamp = convert.parse_header_cdr(raw)
+        name, stamp = cdr.parse_header(raw)
         k = self._sender(topics.IMPACTS, name, stamp, self.last_impact)
         self.last_impact[k] = stamp  # a clock publishes its kicks in time order
         self._write(topics.IMPACTS, stamp, raw)
@@ -201,7 +202,7 @@ class AnalyzerNode(Node):
         self.analysis.add_impact(name, stamp / 1e9)
 
     def on_crossing(self, raw: bytes) -> None:
-        name, stamp = convert.parse_header_cdr(raw)
+        name, stamp = cdr.parse_header(raw)
         # The board's timing error may swap two crossings on the wire; the sequencer puts
         # them back in order.  One earlier than what it has already released, though, the
         # photogate said was no longer on its way.
@@ -231,27 +232,27 @@ class AnalyzerNode(Node):
             self._publish(topic, convert.float_msg(out.value), convert.ns_round(out.t))
 
     def on_clock(self, raw: bytes) -> None:
-        self.clock_ns = convert.parse_clock_cdr(raw)
+        self.clock_ns = cdr.parse_clock(raw)
         self._write(topics.CLOCK, self.clock_ns, raw)
 
     def on_gate(self, raw: bytes) -> None:
-        msg = deserialize_message(raw, Int64MultiArray)
-        self.gate = list(msg.data)
+        self.gate = cdr.parse_gate_status(raw, len(self.names))
         self._moved = True
-        self._write(topics.PHOTOGATE_STATUS, int(self.gate[2]), raw)
-        self.order.gate(self.gate[2] / 1e9, self.gate[3:], done=self.gate[0] == 2)
+        self._write(topics.PHOTOGATE_STATUS, self.gate.mark_ns, raw)
+        self.order.gate(self.gate.mark_ns / 1e9, self.gate.sent, done=self.gate.done)
         self._advance()
 
     def _status_cb(self, k: int):  # noqa: ANN202
         n = len(self.names)
 
         def cb(raw: bytes) -> None:
-            s = convert.parse_status_cdr(raw, n)
+            s = cdr.parse_status(raw, n)
             self._heard(k, "a status of it arrived after the loss")
             before = self.status[k]
             self.status[k] = s
             self._write(topics.lockstep(self.names[k]), s.time, raw)
-            if s.state == RETIRED and (before is None or before.state == RUNNING):
+            was_running = before is None or before.state == ClockState.RUNNING
+            if s.state == ClockState.STOPPED and was_running:
                 self.order.stop(k, s.time / 1e9, "stopped")
                 self._advance()
 
@@ -260,7 +261,7 @@ class AnalyzerNode(Node):
     # -- trust: losses, and clocks that come back after one ------------------------------
     def _done(self, k: int) -> bool:
         s = self.status[k]
-        return s is not None and s.state == DONE
+        return s is not None and s.state == ClockState.DONE
 
     def _heard(self, k: int, how: str) -> None:
         if self.lost[k] and self.watcher is not None:
@@ -317,7 +318,7 @@ class AnalyzerNode(Node):
         def cb(raw: bytes) -> None:
             self._heard(k, "its motion arrived after the loss")
             self.motion[k] += 1
-            self.motion_t[k] = convert.parse_motion_end_cdr(raw)
+            self.motion_t[k] = cdr.parse_motion_end(raw)
             self._moved = True
             self._write(topics.motion(self.names[k]), convert.ns_ceil(self.motion_t[k]), raw)
 
@@ -330,10 +331,10 @@ class AnalyzerNode(Node):
             # subset may have no motion or gate status to measure progress by).
             return self.latest_ns / 1e9
         live = [self.motion_t[k] for k, s in enumerate(self.status)
-                if not self.lost[k] and (s is None or s.state == RUNNING)]
+                if not self.lost[k] and (s is None or s.state == ClockState.RUNNING)]
         mark = min(live) if live else max(self.motion_t)
         if self.with_photogate and self.photogate_paces:
-            mark = min(mark, self.gate[2] / 1e9) if self.gate is not None else 0.0
+            mark = min(mark, self.gate.mark_ns / 1e9) if self.gate is not None else 0.0
         return mark
 
     def tick(self) -> None:
@@ -379,12 +380,13 @@ class AnalyzerNode(Node):
         for k, s in enumerate(self.status):
             if self.lost[k]:
                 continue
-            if s is None or s.state != DONE:
+            if s is None or s.state != ClockState.DONE:
                 return False
             if self.impacts[k] < s.kicks or self.motion[k] < s.motion:
                 return False
         if self.with_photogate:
-            done = self.gate is not None and self.gate[0] == 2 and self.crossings >= self.gate[1]
+            gate = self.gate
+            done = gate is not None and gate.done and self.crossings >= gate.crossings
             return done and self.order.pending == 0
         return True
 

@@ -21,9 +21,9 @@ from huygens_ros.nodes.common import (
     spin,
 )
 from huygens_ros.nodes.watch import Watcher, foreign, publish_identity, went_back
-from huygens_ros.ros import convert, qos, topics
+from huygens_ros.ros import cdr, convert, qos, topics
 from huygens_ros.ros.peers import LOSS_TIMEOUT
-from huygens_ros.sim.lockstep import DONE, ClockProcess, check_delays
+from huygens_ros.sim.lockstep import ClockProcess, ClockState, check_delays
 from huygens_ros.sim.params import SOUND_SPEED_ALUMINIUM, ClockParams
 from huygens_ros.sim.pendulum import INF
 
@@ -110,7 +110,7 @@ class ClockNode(Node):
             self.pub_impact: n - 1 + a, self.pub_status: n - 1 + g + a,
             self.pub_motion: g + a, self.pub_clock: a,
         }
-        # Raw: the stamps are read straight from the CDR bytes (see convert), on the
+        # Raw: the stamps are read straight from the CDR bytes (see ros/cdr.py), on the
         # critical path of every kick.
         self.create_subscription(Header, topics.IMPACTS, self.on_impact, data, raw=True)
         for j, name in enumerate(self.names):
@@ -131,7 +131,7 @@ class ClockNode(Node):
     # -- callbacks: only hand values to the protocol ----------------------------------------
     def on_impact(self, raw: bytes) -> None:
         self.callbacks += 1
-        name, stamp = convert.parse_header_cdr(raw)
+        name, stamp = cdr.parse_header(raw)
         if name not in self.names:
             self._refuse(f"frame_id '{name}' is not a clock of this run")
             return
@@ -158,13 +158,13 @@ class ClockNode(Node):
             self.callbacks += 1
             if self.proc.gone[j]:
                 self.watcher.alive(j, "a status of it arrived after the loss")
-            self.proc.on_status(convert.parse_status_cdr(raw, n))
+            self.proc.on_status(cdr.parse_status(raw, n))
 
         return cb
 
     def _peer_done(self, j: int) -> bool:
         s = self.proc.status[j]
-        return s is not None and s.state == DONE
+        return s is not None and s.state == ClockState.DONE
 
     def watch_peers(self, executor) -> None:  # noqa: ANN001
         """Run on without a peer only once it is known dead (see peers)."""

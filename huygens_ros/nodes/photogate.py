@@ -19,12 +19,11 @@ from std_msgs.msg import Float64MultiArray, Header, Int64MultiArray, String
 
 from huygens_ros.nodes.common import clock_names, flush_publishers, param, require, run_node, spin
 from huygens_ros.nodes.watch import Watcher
-from huygens_ros.ros import convert, qos, topics
+from huygens_ros.ros import cdr, convert, qos, topics
+from huygens_ros.ros.gate_status import GateStatus
 from huygens_ros.ros.peers import LOSS_TIMEOUT
-from huygens_ros.sim.lockstep import DONE, RUNNING, Status
+from huygens_ros.sim.lockstep import ClockState, Status
 from huygens_ros.sim.motion import rising_crossings
-
-RUNNING_GATE, DONE_GATE = 0, 2
 
 
 class PhotogateNode(Node):
@@ -99,13 +98,13 @@ class PhotogateNode(Node):
         n = len(self.names)
 
         def cb(raw: bytes) -> None:
-            self.status[k] = convert.parse_status_cdr(raw, n)
+            self.status[k] = cdr.parse_status(raw, n)
 
         return cb
 
     def _done(self, k: int) -> bool:
         s = self.status[k]
-        return s is not None and s.state == DONE
+        return s is not None and s.state == ClockState.DONE
 
     def on_event(self, msg: String) -> None:
         try:
@@ -137,7 +136,7 @@ class PhotogateNode(Node):
         for k, s in enumerate(self.status):
             if self.lost[k]:
                 continue
-            if s is None or s.state != DONE or self.motion_in[k] < s.motion:
+            if s is None or s.state != ClockState.DONE or self.motion_in[k] < s.motion:
                 return False
         return not self._queue
 
@@ -145,11 +144,11 @@ class PhotogateNode(Node):
         """Progress for the analyzer's flow control: sim time fully processed, crossings."""
         # A stopped clock still counts until its last announced motion is processed.
         live = [self.last_t[k] for k, s in enumerate(self.status) if not self.lost[k] and (
-            s is None or s.state == RUNNING or self.motion_in[k] < s.motion)]
+            s is None or s.state == ClockState.RUNNING or self.motion_in[k] < s.motion)]
         mark = min(live) if live else max(self.last_t)
-        self.pub_status.publish(Int64MultiArray(data=[
-            DONE_GATE if final else RUNNING_GATE, self.crossings, convert.ns_ceil(mark),
-            *self.sent]))
+        state = ClockState.DONE if final else ClockState.RUNNING
+        self.pub_status.publish(convert.gate_status_msg(
+            GateStatus(state, self.crossings, convert.ns_ceil(mark), tuple(self.sent))))
 
 
 def loop(node: PhotogateNode, executor) -> int:  # noqa: ANN001

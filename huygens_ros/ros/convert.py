@@ -1,13 +1,11 @@
-"""Core values <-> ROS messages: the only place that knows the message layouts.
+"""Core values <-> rclpy messages: the rclpy half of the message layouts.
 
-Times are integer nanoseconds of simulated time (ROS time resolution).  The hot paths
-of the analyzer read stamps straight from the CDR bytes, so the parsers for the two
-Header topics live here too, tested against rclpy's own serializer.
+Times are integer nanoseconds of simulated time (ROS time resolution).  The same
+layouts as bytes, read and packed without rclpy, are :mod:`huygens_ros.ros.cdr`.
 """
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Sequence
 
 from builtin_interfaces.msg import Time
@@ -23,20 +21,32 @@ from std_msgs.msg import (
     String,
 )
 
-from huygens_ros.sim.lockstep import STATUS_HEAD, Status
+from huygens_ros.ros.cdr import NS_PER_S
+from huygens_ros.ros.gate_status import GateStatus
+from huygens_ros.sim.lockstep import Status
 from huygens_ros.sim.motion import ARC_FIELDS, Arc, flatten, unflatten
-from huygens_ros.sim.wall import stamp_ns as ns_ceil  # noqa: F401  (re-exported: sim time -> ROS time)
+from huygens_ros.sim.wall import stamp_ns
 
-NS = 1_000_000_000
 ARC_LABEL = "t0,t1,centre,q0,v0,omega"
 
 
+def ns_ceil(t: float) -> int:
+    """Simulated time (s) -> ROS time (ns), rounded up: the wall's stamps."""
+    return stamp_ns(t)
+
+
+def ns_round(t: float) -> int:
+    """A measured time (board timestamp) to the nearest nanosecond."""
+    return int(round(t * NS_PER_S))
+
+
 def time_msg(ns: int) -> Time:
-    return Time(sec=ns // NS, nanosec=ns % NS)
+    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
 
 
 def ns_of(stamp: Time) -> int:
-    return stamp.sec * NS + stamp.nanosec
+    ns: int = stamp.sec * NS_PER_S + stamp.nanosec
+    return ns
 
 
 def impact_msg(stamp: int, clock: str) -> Header:
@@ -50,37 +60,7 @@ def crossing_msg(stamp: int, clock: str) -> Header:
 
 
 def header_from(msg: Header) -> tuple[str, int]:
-    return msg.frame_id, ns_of(msg.stamp)
-
-
-def parse_header_cdr(raw: bytes) -> tuple[str, int]:
-    """(frame_id, stamp ns) from a serialized std_msgs/Header, without rclpy."""
-    # 4-byte encapsulation, int32 sec, uint32 nanosec, uint32 length, chars, NUL.
-    sec, nsec, n = struct.unpack_from("<iII", raw, 4)
-    return raw[16 : 16 + n - 1].decode(), sec * NS + nsec
-
-
-def parse_clock_cdr(raw: bytes) -> int:
-    """The time (ns) in a serialized rosgraph_msgs/Clock, without rclpy (45 us there)."""
-    if len(raw) < 12:
-        raise ValueError(f"clock message of {len(raw)} bytes is too short")
-    sec, nsec = struct.unpack_from("<iI", raw, 4)
-    return sec * NS + nsec
-
-
-def parse_status_cdr(raw: bytes, n: int) -> Status:
-    """A serialized lockstep status without rclpy: its numbers end the CDR buffer."""
-    k = STATUS_HEAD + n
-    # encapsulation, empty layout (dim count, data_offset), then the data's length
-    if len(raw) < 8 * k + 16 or struct.unpack_from("<I", raw, 12)[0] != k:
-        raise ValueError(f"lockstep status of {len(raw)} bytes does not hold {k} numbers")
-    return Status.decode(struct.unpack_from(f"<{k}q", raw, len(raw) - 8 * k), n)
-
-
-def parse_motion_end_cdr(raw: bytes) -> float:
-    """t1 of the last arc of a serialized motion message (never empty: a clock sends
-    motion only when it has moved); the arcs' numbers end the CDR buffer."""
-    return struct.unpack_from("<d", raw, len(raw) - 8 * (ARC_FIELDS - 1))[0]
+    return str(msg.frame_id), ns_of(msg.stamp)
 
 
 def status_msg(status: Status) -> Int64MultiArray:
@@ -89,6 +69,14 @@ def status_msg(status: Status) -> Int64MultiArray:
 
 def status_from(msg: Int64MultiArray, n: int) -> Status:
     return Status.decode(msg.data, n)
+
+
+def gate_status_msg(status: GateStatus) -> Int64MultiArray:
+    return Int64MultiArray(data=status.encode())
+
+
+def gate_status_from(msg: Int64MultiArray, n: int) -> GateStatus:
+    return GateStatus.decode(msg.data, n)
 
 
 def motion_msg(arcs: Sequence[Arc]) -> Float64MultiArray:
@@ -124,8 +112,3 @@ def int_msg(value: int) -> Int64:
 
 def string_msg(text: str) -> String:
     return String(data=text)
-
-
-def ns_round(t: float) -> int:
-    """A measured time (board timestamp) to the nearest nanosecond."""
-    return int(round(t * NS))

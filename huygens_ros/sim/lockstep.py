@@ -43,6 +43,7 @@ import struct
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+from enum import IntEnum
 
 from huygens_ros.errors import ParameterError
 from huygens_ros.sim.motion import Arc
@@ -51,12 +52,19 @@ from huygens_ros.sim.pendulum import INF, NOISE_CAP, TWO_PI, Pendulum, clock_rng
 from huygens_ros.sim.wall import arrival_time, stamp_ns
 
 NEVER = -1
-RUNNING, RETIRED, DONE = 0, 1, 2
 NO_END = -1
 STATUS_HEAD = 8  # index, promise, kicks, state, end bits, motion, time, lookahead; seen[N]
 # Kick times are floats carried as ns; bounds keep this much in hand for their rounding.
 _MARGIN_NS = 1000
 _RECENT = 8  # impacts remembered per clock for the implicit promises
+
+
+class ClockState(IntEnum):
+    """A clock's state as its status carries it (the integers are the wire's)."""
+
+    RUNNING = 0
+    STOPPED = 1  # reached stop_at_period: it never kicks again, its simulation runs on
+    DONE = 2  # its run is over: nothing more will come from it
 
 
 def float_bits(x: float) -> int:
@@ -72,7 +80,7 @@ class Status:
     index: int
     promise: int
     kicks: int
-    state: int
+    state: ClockState
     end_bits: int
     motion: int
     time: int  # ns: where the clock's own simulation stands
@@ -80,8 +88,8 @@ class Status:
     lookahead: int = 0  # ns: no two kicks of a free swing come closer (0: no promise)
 
     def encode(self) -> list[int]:
-        return [self.index, self.promise, self.kicks, self.state, self.end_bits, self.motion,
-                self.time, self.lookahead, *self.seen]
+        return [self.index, self.promise, self.kicks, int(self.state), self.end_bits,
+                self.motion, self.time, self.lookahead, *self.seen]
 
     @classmethod
     def decode(cls, data: Sequence[int], n: int) -> Status:
@@ -89,11 +97,21 @@ class Status:
             raise ValueError(
                 f"lockstep status has {len(data)} numbers, expected {STATUS_HEAD + n}")
         d = [int(x) for x in data]
-        return cls(d[0], d[1], d[2], d[3], d[4], d[5], d[6], tuple(d[STATUS_HEAD:]), d[7])
+        return cls(d[0], d[1], d[2], clock_state(d[3]), d[4], d[5], d[6],
+                   tuple(d[STATUS_HEAD:]), d[7])
 
     @property
     def end(self) -> float | None:
         return None if self.end_bits == NO_END else bits_float(self.end_bits)
+
+
+def clock_state(value: int) -> ClockState:
+    """The state a status's number names; ValueError for a number no clock sends."""
+    try:
+        return ClockState(value)
+    except ValueError:
+        states = ", ".join(f"{s.value} ({s.name.lower()})" for s in ClockState)
+        raise ValueError(f"state {value} is not one of {states}") from None
 
 
 @dataclass(frozen=True, slots=True)
@@ -147,7 +165,7 @@ class ClockProcess:
         self.last_kick = [-INF] * n  # stamp of the latest impact heard from each clock
         self.status: list[Status | None] = [None] * n
         self.gone = [False] * n
-        self.state = RUNNING
+        self.state = ClockState.RUNNING
         self.end: float | None = None
         self.motion_count = 0
         self._arcs: list[Arc] | None = [] if motion else None
@@ -209,7 +227,7 @@ class ClockProcess:
 
     @property
     def done(self) -> bool:
-        return self.state == DONE
+        return self.state == ClockState.DONE
 
     def leads_at(self, t: float) -> bool:
         """Whether this clock's kick at t ticks /clock.
@@ -218,12 +236,12 @@ class ClockProcess:
         dies) the next one takes over, from after the last tick it could have sent, so
         /clock never goes back.  A clock that merely finished the run hands nothing over.
         """
-        if self.state != RUNNING:
+        if self.state != ClockState.RUNNING:
             return False
         floor = -INF
         for j in range(self.i):
             s = self.status[j]
-            if not (self.gone[j] or (s is not None and s.state == RETIRED)):
+            if not (self.gone[j] or (s is not None and s.state == ClockState.STOPPED)):
                 return False
             if s is not None and self.seen[j] < s.kicks:
                 return False  # its last ticks are still on their way
@@ -267,7 +285,7 @@ class ClockProcess:
         s = self.status[j]
         if s is None or self.seen[j] != s.kicks:
             return -INF
-        if s.state != RUNNING:
+        if s.state != ClockState.RUNNING:
             return INF
         seen = s.seen
         for k in range(self.n):
@@ -320,7 +338,7 @@ class ClockProcess:
         return True
 
     def _promise(self) -> int:
-        if self.state != RUNNING:
+        if self.state != ClockState.RUNNING:
             return NEVER
         k = self.pendulum.next_kick_time()
         if self.pending and self.pending[0][0] < k:
@@ -342,8 +360,8 @@ class ClockProcess:
         motion: list[list[Arc]] = []
         moved = False
         p = self.pendulum
-        while self.state != DONE:
-            k = p.next_kick_time() if self.state == RUNNING else INF
+        while self.state != ClockState.DONE:
+            k = p.next_kick_time() if self.state == ClockState.RUNNING else INF
             tau, sender = (self.pending[0][0], self.pending[0][1]) if self.pending else (INF, -1)
             is_kick = k <= tau
             t = k if is_kick else tau
@@ -360,13 +378,13 @@ class ClockProcess:
                 self._remember(self.i, kicks[-1].stamp)
                 self._after_kick(t)
                 self._unsent_kicks += 1
-                if self._unsent_kicks >= self.motion_every or self.state != RUNNING:
+                if self._unsent_kicks >= self.motion_every or self.state != ClockState.RUNNING:
                     self._flush(motion)
             else:
                 _, _, dv = heapq.heappop(self.pending)
                 self._record(t)
                 p.impulse(t, dv)
-                if self.state != RUNNING:
+                if self.state != ClockState.RUNNING:
                     self._flush(motion)
             moved = True
             if self.i == 0 and self.periods and self.end is None and self._quiet():
@@ -397,7 +415,7 @@ class ClockProcess:
         slack = 0.1 * self.params.period
         for j in range(self.n):
             s = self.status[j]
-            if j == self.i or self.gone[j] or s is None or s.state != RUNNING:
+            if j == self.i or self.gone[j] or s is None or s.state != ClockState.RUNNING:
                 continue
             if not self.recent[j] or self.recent[j][-1] / 1e9 + self.params.period + slack \
                     >= mine + self.delay[j]:
@@ -428,7 +446,7 @@ class ClockProcess:
         stop = self.params.stop_at_period
         if stop and n_kicks == stop:
             (self.pendulum.hold if self.params.stop_mode == "hold" else self.pendulum.run_down)()
-            self.state = RETIRED
+            self.state = ClockState.STOPPED
             self._urgent = True
             if self.i == 0 and self.periods and n_kicks < self.periods:
                 self.end = self.periods * self.reference_period
@@ -451,7 +469,7 @@ class ClockProcess:
         if end > self.pendulum.t:
             self._record(end)
         self._flush(motion)
-        self.state = DONE
+        self.state = ClockState.DONE
         self._dirty = self._urgent = True
 
     def make_status(self) -> Status:
@@ -462,7 +480,7 @@ class ClockProcess:
 
     def next_event_time(self) -> float:
         """Simulated time of the next event this clock will take (for pacing at a rate)."""
-        k = self.pendulum.next_kick_time() if self.state == RUNNING else INF
+        k = self.pendulum.next_kick_time() if self.state == ClockState.RUNNING else INF
         return min(k, self.pending[0][0]) if self.pending else k
 
 

@@ -197,7 +197,7 @@ def read_impacts(bag: Path, failures: list[str]) -> dict[str, list[int]] | None:
     """The bag's impacts per clock; a bag without its summary is repaired first."""
     from huygens_ros.bag.reader import open_bag
     from huygens_ros.errors import HuygensError
-    from huygens_ros.ros import convert
+    from huygens_ros.ros import cdr
 
     rig = str(Path(sys.executable).parent / "huygens-rig")
     try:
@@ -215,7 +215,7 @@ def read_impacts(bag: Path, failures: list[str]) -> dict[str, list[int]] | None:
             return None
     out: dict[str, list[int]] = {"clock_1": [], "clock_2": []}
     for _, _, _, raw in reader.messages(["/wall/impacts"]):
-        name, stamp = convert.parse_header_cdr(raw)
+        name, stamp = cdr.parse_header(raw)
         out[name].append(stamp)
     return out
 

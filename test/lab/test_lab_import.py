@@ -11,8 +11,8 @@ from lab_helpers import LOCKED_BAG, ROOT, import_in_process, run_import, twin_st
 
 from huygens_ros.bag import open_bag
 from huygens_ros.bag.writer import BagWriter
-from huygens_ros.lab import cdr, crossings_import, report, synthetic
-from huygens_ros.ros import topics
+from huygens_ros.lab import crossings_import, report, synthetic
+from huygens_ros.ros import cdr, topics
 
 SIMULATED = {topics.IMPACTS, topics.CLOCK, topics.PHOTOGATE_STATUS, topics.ACK,
              *(topics.motion(c) for c in ("clock_1", "clock_2")),

@@ -1,4 +1,4 @@
-"""Messages: each builder survives rclpy's serializer; the CDR fast paths agree with rclpy."""
+"""Messages: each rclpy builder survives rclpy's serializer (the bytes: test_cdr.py)."""
 
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool, Float64, Float64MultiArray, Header, Int64, Int64MultiArray, String
 
 from huygens_ros.ros import convert
-from huygens_ros.ros.convert import NS
-from huygens_ros.sim.lockstep import NEVER, NO_END, STATUS_HEAD, Status, float_bits
-from huygens_ros.sim.motion import unflatten
+from huygens_ros.ros.cdr import NS_PER_S as NS
+from huygens_ros.ros.gate_status import GateStatus
+from huygens_ros.sim.lockstep import NEVER, ClockState, Status, float_bits
 
 STAMPS = [0, 1, NS - 1, NS, NS + 1, 2 * NS - 1, 123_456_789_012, 10**6 * NS - 1, 10**6 * NS,
           10**6 * NS + 999_999_999, (2**31 - 1) * NS + NS - 1]
@@ -45,8 +45,7 @@ def test_ns_ceil_is_never_earlier_than_the_time() -> None:
     times = [*rng.uniform(0.0, 1e6, 40_000), *rng.uniform(0.0, 10.0, 40_000),
              *(k * 2 * math.pi / 4.48799 for k in range(1, 20_001)), 0.0, 1.0, 1e-9, 0.1]
     for t in times:
-        # convert re-exports wall.stamp_ns under this name but not explicitly (no __all__).
-        ns = convert.ns_ceil(t)  # type: ignore[attr-defined]
+        ns = convert.ns_ceil(t)
         assert ns / 1e9 >= t, t  # an impact never reaches anyone before it happened
         assert abs(ns - t * 1e9) <= 1.0, t  # and is late by at most a nanosecond
         assert convert.ns_of(convert.time_msg(ns)) == ns
@@ -67,11 +66,20 @@ def test_header_builders_round_trip(build: Callable[[int, str], Header]) -> None
 
 
 def test_status_builder_round_trips() -> None:
-    s = Status(1, NEVER, 42, 2, float_bits(70.5), 7, 2**62 + 3, (41, 42, -5))
+    s = Status(1, NEVER, 42, ClockState.DONE, float_bits(70.5), 7, 2**62 + 3, (41, 42, -5))
     msg, _ = through_rclpy(convert.status_msg(s), Int64MultiArray)
     assert convert.status_from(msg, 3) == s
     with pytest.raises(ValueError):
         convert.status_from(msg, 2)
+
+
+def test_gate_status_builder_round_trips() -> None:
+    s = GateStatus(ClockState.DONE, 3001, 2**62 + 5, (1500, 1501))
+    msg, _ = through_rclpy(convert.gate_status_msg(s), Int64MultiArray)
+    assert list(msg.data) == [2, 3001, 2**62 + 5, 1500, 1501]
+    assert convert.gate_status_from(msg, 2) == s
+    with pytest.raises(ValueError):
+        convert.gate_status_from(msg, 3)
 
 
 def test_motion_builder_round_trips_with_its_layout() -> None:
@@ -100,60 +108,3 @@ def test_scalar_builders_round_trip(
 ) -> None:
     msg, _ = through_rclpy(build(value), cls)
     assert msg.data == value and type(msg.data) is type(value)
-
-
-# -- the CDR fast paths agree with rclpy --------------------------------------------------------
-@pytest.mark.parametrize("name", NAMES)
-def test_parse_header_cdr_equals_rclpy(name: str) -> None:
-    for ns in STAMPS:
-        raw = serialize_message(convert.impact_msg(ns, name))
-        assert convert.parse_header_cdr(raw) == convert.header_from(
-            deserialize_message(raw, Header)) == (name, ns)
-
-
-def test_parse_clock_cdr_equals_rclpy() -> None:
-    for ns in STAMPS:
-        raw = serialize_message(convert.clock_msg(ns))
-        assert convert.parse_clock_cdr(raw) == convert.ns_of(
-            deserialize_message(raw, Clock).clock) == ns
-    with pytest.raises(ValueError, match="too short"):
-        convert.parse_clock_cdr(raw[:8])
-
-
-@pytest.mark.parametrize("n", [2, 3, 5, 8])
-def test_parse_status_cdr_equals_rclpy(n: int) -> None:
-    rng = np.random.default_rng(n)
-    for _ in range(20):
-        big = [int(x) for x in rng.integers(-(2**63), 2**63 - 1, STATUS_HEAD + n, dtype=np.int64)]
-        for s in (Status.decode(big, n),
-                  Status(n - 1, NEVER, 0, 0, NO_END, 0, 0, (0,) * n),
-                  Status(0, 12_345_678_901, 9, 1, float_bits(14.2), 3, 10**15, tuple(range(n)))):
-            raw = serialize_message(convert.status_msg(s))
-            assert convert.parse_status_cdr(raw, n) == convert.status_from(
-                deserialize_message(raw, Int64MultiArray), n) == s
-
-
-def test_parse_status_cdr_refuses_a_short_buffer() -> None:
-    raw = serialize_message(Int64MultiArray(data=[1, 2, 3]))
-    with pytest.raises(ValueError):
-        convert.parse_status_cdr(raw, 2)
-
-
-def test_parse_status_cdr_refuses_a_status_of_another_size() -> None:
-    s = Status(1, 5, 2, 0, NO_END, 0, 7, (1, 2, 3))
-    raw = serialize_message(convert.status_msg(s))
-    with pytest.raises(ValueError):
-        convert.status_from(deserialize_message(raw, Int64MultiArray), 2)
-    with pytest.raises(ValueError):
-        convert.parse_status_cdr(raw, 2)
-
-
-@pytest.mark.parametrize("count", [1, 2, 3, 7])
-def test_parse_motion_end_cdr_equals_rclpy(count: int) -> None:
-    rng = np.random.default_rng(count)
-    for _ in range(10):
-        arcs = unflatten(rng.normal(size=6 * count).tolist())
-        raw = serialize_message(convert.motion_msg(arcs))
-        msg = deserialize_message(raw, Float64MultiArray)
-        assert convert.parse_motion_end_cdr(raw) == convert.motion_from(msg)[-1][1]
-        assert convert.parse_motion_end_cdr(raw) == arcs[-1][1]

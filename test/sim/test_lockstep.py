@@ -7,12 +7,11 @@ import pytest
 
 from huygens_ros.errors import ParameterError
 from huygens_ros.sim.lockstep import (
-    DONE,
     NEVER,
     NO_END,
-    RETIRED,
     STATUS_HEAD,
     ClockProcess,
+    ClockState,
     Status,
     check_delays,
     float_bits,
@@ -170,8 +169,8 @@ def test_pacing_the_first_clock_does_not_change_the_run() -> None:
 
 # -- the status message ---------------------------------------------------------------------
 def test_status_round_trips_through_its_numbers() -> None:
-    s = Status(index=2, promise=NEVER, kicks=17, state=RETIRED, end_bits=float_bits(12.5),
-               motion=4, time=2**62, seen=(3, 0, 17, 2**40))
+    s = Status(index=2, promise=NEVER, kicks=17, state=ClockState.STOPPED,
+               end_bits=float_bits(12.5), motion=4, time=2**62, seen=(3, 0, 17, 2**40))
     data = s.encode()
     assert len(data) == STATUS_HEAD + 4
     assert Status.decode(data, 4) == s
@@ -231,7 +230,7 @@ def test_a_clock_whose_peer_is_lost_runs_alone() -> None:
     solo = Pendulum(p.params)
     assert [k.stamp for k in kicks] == [stamp_ns(solo.kick()) for _ in range(5)]
     assert all(k.leader for k in kicks)
-    assert p.done and status is not None and status.state == DONE
+    assert p.done and status is not None and status.state == ClockState.DONE
 
 
 def test_losing_the_first_clock_ends_the_run_at_its_reference_time() -> None:

@@ -12,8 +12,8 @@ import pytest
 from conftest import BIN, env, pair_config, wait_for
 
 from huygens_ros.bag.reader import open_bag
-from huygens_ros.ros import convert, topics
-from huygens_ros.sim.lockstep import DONE
+from huygens_ros.ros import cdr, topics
+from huygens_ros.sim.lockstep import ClockState
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -45,17 +45,16 @@ def test_every_message_published_is_in_the_bag(recorded: Path) -> None:
     # The publishers' own counts, from their final statuses.
     kicks = {}
     for c in ("clock_1", "clock_2"):
-        final = convert.parse_status_cdr(last[topics.lockstep(c)], 2)
-        assert final.state == DONE
+        final = cdr.parse_status(last[topics.lockstep(c)], 2)
+        assert final.state == ClockState.DONE
         kicks[c] = final.kicks
         assert counts[topics.motion(c)] == final.motion
     impacts = {"clock_1": 0, "clock_2": 0}
     for *_, raw in bag.messages([topics.IMPACTS]):
-        impacts[convert.parse_header_cdr(raw)[0]] += 1
+        impacts[cdr.parse_header(raw)[0]] += 1
     assert impacts == kicks == {"clock_1": 1200, "clock_2": 700}
-    gate = open_bag(recorded / "bag").deserialize(
-        "std_msgs/msg/Int64MultiArray", last[topics.PHOTOGATE_STATUS])
-    assert counts[topics.CROSSINGS] == gate.data[1] > 1500
+    gate = cdr.parse_gate_status(last[topics.PHOTOGATE_STATUS], 2)
+    assert gate.done and counts[topics.CROSSINGS] == gate.crossings > 1500
     assert counts[topics.CLOCK] == 1200  # clock_1 leads /clock at each of its kicks
     # The analyzer's own outputs: as many in the bag as it says it published.
     live = json.loads((recorded / "live.json").read_text())
@@ -89,7 +88,7 @@ def test_both_readers_agree_on_every_message(recorded: Path) -> None:
         for c, _ts, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, c.msgtype)
             assert (msg.frame_id, msg.stamp.sec * 10**9 + msg.stamp.nanosec) == \
-                convert.parse_header_cdr(raw)
+                cdr.parse_header(raw)
             break
 
 
@@ -169,7 +168,7 @@ def test_killed_recorder_leaves_a_repairable_bag(tmp_path: Path) -> None:
     r = rig("repair", str(tmp_path / "bag"), timeout=60)
     assert r.returncode == 0, r.stderr
     bag = open_bag(tmp_path / "bag")
-    stamps = [convert.parse_header_cdr(raw)[1] for *_, raw in bag.messages([topics.IMPACTS])]
+    stamps = [cdr.parse_header(raw)[1] for *_, raw in bag.messages([topics.IMPACTS])]
     assert len(stamps) > 50
     # What survived is the start of the run, exactly: the core's first kicks.
     from test_rig import core_impacts
@@ -177,7 +176,7 @@ def test_killed_recorder_leaves_a_repairable_bag(tmp_path: Path) -> None:
     want = core_impacts(1.5e-4, len(stamps))
     got = {"clock_1": [], "clock_2": []}
     for *_, raw in bag.messages([topics.IMPACTS]):
-        name, s = convert.parse_header_cdr(raw)
+        name, s = cdr.parse_header(raw)
         got[name].append(s)
     for c in got:
         assert got[c] == want[c][: len(got[c])]

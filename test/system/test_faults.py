@@ -24,10 +24,10 @@ def test_stopped_clock_lets_the_other_run_on(rigs, tmp_path: Path) -> None:
     (stop,) = summary["stops"]
     assert stop["clock"] == "clock_2" and stop["how"] == "stopped"
     counts = {"clock_1": 0, "clock_2": 0}
-    from huygens_ros.ros import convert
+    from huygens_ros.ros import cdr
 
     for *_, raw in open_bag(tmp_path / "bag").messages(["/wall/impacts"]):
-        counts[convert.parse_header_cdr(raw)[0]] += 1
+        counts[cdr.parse_header(raw)[0]] += 1
     assert counts == {"clock_1": 900, "clock_2": 300}
 
 

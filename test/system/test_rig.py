@@ -10,7 +10,7 @@ from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64
 
 from huygens_ros.bag.reader import open_bag
-from huygens_ros.ros import convert
+from huygens_ros.ros import cdr
 from huygens_ros.sim.params import ClockParams, WallParams
 from huygens_ros.sim.wall import simulate
 
@@ -26,7 +26,7 @@ def core_impacts(eps: float, periods: int, *, noise: float = 0.0, seed: int = 1,
 def bag_impacts(bag: Path) -> dict[str, list[int]]:
     out: dict[str, list[int]] = {"clock_1": [], "clock_2": []}
     for _, _, _, raw in open_bag(bag).messages(["/wall/impacts"]):
-        name, stamp = convert.parse_header_cdr(raw)
+        name, stamp = cdr.parse_header(raw)
         out[name].append(stamp)
     return out
 
@@ -92,7 +92,7 @@ def test_two_runs_at_once_are_deterministic_and_isolated(rigs, tmp_path: Path) -
     assert runs[0].domain != runs[1].domain
     a, b = bag_impacts(tmp_path / "a"), bag_impacts(tmp_path / "b")
     assert a == b == core_impacts(1.5e-4, 800, noise=0.093, seed=7)
-    crossings = [[convert.parse_header_cdr(raw)
+    crossings = [[cdr.parse_header(raw)
                   for *_, raw in open_bag(tmp_path / n).messages(["/photogate/crossings"])]
                  for n in ("a", "b")]
     assert crossings[0] == crossings[1] and len(crossings[0]) > 1500

@@ -1,0 +1,44 @@
+"""The rclpy QoS profiles of the graph's topics (rosbag2 records them as
+:func:`huygens_ros.ros.topics.qos_record` says)."""
+
+from __future__ import annotations
+
+from rclpy.duration import Duration
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+from huygens_ros.ros.topics import DEPTH
+
+
+def data_qos() -> QoSProfile:
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def status_qos(lease: float) -> QoSProfile:
+    """Statuses carry liveliness: a killed peer is noticed within `lease` seconds."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+        liveliness=LivelinessPolicy.AUTOMATIC,
+        liveliness_lease_duration=Duration(nanoseconds=int(lease * 1e9)),
+    )
+
+
+def latched_qos() -> QoSProfile:
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=1,
+        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+
+
+def clock_qos() -> QoSProfile:
+    # rosgraph's /clock is usually best effort; reliable here so a bag holds every tick.
+    return data_qos()
