@@ -24,7 +24,7 @@ from array import array
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any
+from typing import IO, Any, Literal
 
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -58,7 +58,8 @@ PACKAGE_VERSION_KEY = "huygens_ros_version"
 
 DEFAULT_CHUNK_SIZE = 1024 * 1024
 
-_COMPRESSION = ("zstd", "lz4", "none")
+Compression = Literal["zstd", "lz4", "none"]
+_COMPRESSION: tuple[Compression, ...] = ("zstd", "lz4", "none")
 
 
 def ros_distro() -> str:
@@ -216,7 +217,7 @@ class McapFileWriter:
         self,
         stream: IO[bytes],
         *,
-        compression: str = "zstd",
+        compression: Compression = "zstd",
         spill_dir: str | os.PathLike[str] | None = None,
         library: str = f"huygens_ros/{__version__}",
     ) -> None:
@@ -516,7 +517,7 @@ class BagWriter:
         path: str | os.PathLike[str],
         *,
         metadata: dict[str, Any],
-        compression: str = "zstd",
+        compression: Compression = "zstd",
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         flush_every_ns: int = 1_000_000_000,
     ) -> None:

@@ -30,8 +30,9 @@ import math
 from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Literal
 
-__all__ = ["Analyzer", "Output", "PREDICTION_KINDS"]
+__all__ = ["Analyzer", "Output", "OutputKind", "PREDICTION_KINDS"]
 
 # Lock entry is judged on blocks: cheaper than per-sample min/max deques, and five block
 # means give the trend test below.
@@ -50,6 +51,7 @@ _CORR_FLOOR = 1e-10
 PREDICTION_KINDS = ("locked_delay", "drift_rate", "coupled_period", "correlation",
                     "locked_fraction")
 STOP_HOWS = ("stopped", "lost")
+OutputKind = Literal["period", "delay", "locked"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,7 +63,7 @@ class Output:
     kind "locked": lock state of the pair (clock_1, `clock`) changed to `value` at t.
     """
 
-    kind: str
+    kind: OutputKind
     clock: str | None
     t: float
     value: float | bool

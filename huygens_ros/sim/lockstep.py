@@ -68,11 +68,13 @@ class ClockState(IntEnum):
 
 
 def float_bits(x: float) -> int:
-    return struct.unpack("<q", struct.pack("<d", x))[0]
+    bits: int = struct.unpack("<q", struct.pack("<d", x))[0]
+    return bits
 
 
 def bits_float(b: int) -> float:
-    return struct.unpack("<d", struct.pack("<q", b))[0]
+    x: float = struct.unpack("<d", struct.pack("<q", b))[0]
+    return x
 
 
 @dataclass(frozen=True, slots=True)
@@ -553,7 +555,7 @@ def run_in_process(
         step += 1
         p = procs[i]
         for kind, value in inbox[i]:
-            p.on_impact(*value) if kind == "impact" else p.on_status(value)  # type: ignore[arg-type]
+            p.on_impact(*value) if kind == "impact" else p.on_status(value)
         inbox[i].clear()
         kicks, _, status = p.step(quiet=idle >= len(schedule))
         tally["impacts"] += len(kicks)

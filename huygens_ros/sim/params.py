@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -20,7 +21,8 @@ PAPER_T0 = 0.8 * math.pi
 PAPER_RHO = 0.093
 PAPER_ALPHA = 7e-4
 
-STOP_MODES = ("hold", "run_down")
+StopMode = Literal["hold", "run_down"]
+STOP_MODES: tuple[StopMode, ...] = ("hold", "run_down")
 
 
 def eps_from_period_difference(dt: float, period: float) -> float:
@@ -76,7 +78,7 @@ class ClockParams:
     amplitude: float | None = None
     noise: float = 0.0
     stop_at_period: int = 0
-    stop_mode: str = "hold"
+    stop_mode: StopMode = "hold"
 
     def __post_init__(self) -> None:
         if _finite("omega", self.omega) <= 0.0:

@@ -367,7 +367,7 @@ def test_misuse_is_a_bag_error(tmp_path: Path, call: Any, pattern: str) -> None:
 
 def test_bad_options_and_closed_writer(tmp_path: Path) -> None:
     with pytest.raises(BagError, match="compression"):
-        BagWriter(tmp_path / "a", metadata={}, compression="gzip")
+        BagWriter(tmp_path / "a", metadata={}, compression="gzip")  # type: ignore[arg-type]
     with pytest.raises(BagError, match="flush_every_ns"):
         BagWriter(tmp_path / "b", metadata={}, flush_every_ns=0)
     with pytest.raises(BagError, match="JSON"):

@@ -23,6 +23,7 @@ from huygens_ros.sim.params import (
     PAPER_RHO,
     PAPER_T0,
     ClockParams,
+    StopMode,
     WallParams,
 )
 from huygens_ros.sim.pendulum import INF, Pendulum
@@ -96,7 +97,7 @@ def test_a_chain_equals_the_core() -> None:
 
 @pytest.mark.parametrize("mode", ["hold", "run_down"])
 @pytest.mark.parametrize("who", [0, 1])
-def test_a_stopped_clock_equals_the_core(mode: str, who: int) -> None:
+def test_a_stopped_clock_equals_the_core(mode: StopMode, who: int) -> None:
     clocks = paper_pair(1.5e-4)
     clocks[who] = ClockParams(omega=clocks[who].omega, initial_phase=clocks[who].initial_phase,
                               noise=PAPER_RHO, stop_at_period=120, stop_mode=mode)
