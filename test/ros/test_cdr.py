@@ -9,13 +9,14 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool, Float64, Float64MultiArray, Header, Int64MultiArray, String
 
 from huygens_ros.ros import cdr, convert
-from huygens_ros.ros.cdr import NS_PER_S as NS
+from huygens_ros.ros.cdr import NS_PER_S
 from huygens_ros.ros.gate_status import GATE_HEAD, GateStatus
 from huygens_ros.sim.lockstep import NEVER, NO_END, STATUS_HEAD, ClockState, Status, float_bits
 from huygens_ros.sim.motion import unflatten
 
-STAMPS = [0, 1, NS - 1, NS, NS + 1, 2 * NS - 1, 123_456_789_012, 10**6 * NS - 1, 10**6 * NS,
-          10**6 * NS + 999_999_999, 86_400 * NS * 30 + 7, (2**31 - 1) * NS + NS - 1]
+STAMPS = [0, 1, NS_PER_S - 1, NS_PER_S, NS_PER_S + 1, 2 * NS_PER_S - 1, 123_456_789_012,
+          10**6 * NS_PER_S - 1, 10**6 * NS_PER_S, 10**6 * NS_PER_S + 999_999_999,
+          86_400 * NS_PER_S * 30 + 7, (2**31 - 1) * NS_PER_S + NS_PER_S - 1]
 NAMES = ["", "c", "cl", "clo", "cloc", "clock", "clock_", "clock_1", "clock_12", "photogate",
          "a_much_longer_node_name", "hé"]
 

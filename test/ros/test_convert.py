@@ -14,12 +14,13 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool, Float64, Float64MultiArray, Header, Int64, Int64MultiArray, String
 
 from huygens_ros.ros import convert
-from huygens_ros.ros.cdr import NS_PER_S as NS
+from huygens_ros.ros.cdr import NS_PER_S
 from huygens_ros.ros.gate_status import GateStatus
 from huygens_ros.sim.lockstep import NEVER, ClockState, Status, float_bits
 
-STAMPS = [0, 1, NS - 1, NS, NS + 1, 2 * NS - 1, 123_456_789_012, 10**6 * NS - 1, 10**6 * NS,
-          10**6 * NS + 999_999_999, (2**31 - 1) * NS + NS - 1]
+STAMPS = [0, 1, NS_PER_S - 1, NS_PER_S, NS_PER_S + 1, 2 * NS_PER_S - 1, 123_456_789_012,
+          10**6 * NS_PER_S - 1, 10**6 * NS_PER_S, 10**6 * NS_PER_S + 999_999_999,
+          (2**31 - 1) * NS_PER_S + NS_PER_S - 1]
 NAMES = ["", "c", "cl", "clo", "cloc", "clock", "clock_", "clock_1", "clock_12", "photogate",
          "a_much_longer_node_name", "hé"]
 
@@ -34,7 +35,7 @@ def through_rclpy(msg: Any, cls: type[Any]) -> tuple[Any, bytes]:
 @pytest.mark.parametrize("ns", STAMPS)
 def test_time_msg_and_ns_of_round_trip(ns: int) -> None:
     t = convert.time_msg(ns)
-    assert 0 <= t.nanosec < NS
+    assert 0 <= t.nanosec < NS_PER_S
     assert convert.ns_of(t) == ns
     back, _ = through_rclpy(t, Time)
     assert convert.ns_of(back) == ns
@@ -52,8 +53,8 @@ def test_ns_ceil_is_never_earlier_than_the_time() -> None:
 
 
 def test_ns_round_is_the_nearest_nanosecond() -> None:
-    assert convert.ns_round(1.0000000004) == NS
-    assert convert.ns_round(1.0000000006) == NS + 1
+    assert convert.ns_round(1.0000000004) == NS_PER_S
+    assert convert.ns_round(1.0000000006) == NS_PER_S + 1
     assert convert.ns_round(0.0) == 0
 
 
@@ -92,8 +93,8 @@ def test_motion_builder_round_trips_with_its_layout() -> None:
 
 
 def test_clock_builder_round_trips() -> None:
-    msg, _ = through_rclpy(convert.clock_msg(10**6 * NS + 17), Clock)
-    assert convert.ns_of(msg.clock) == 10**6 * NS + 17
+    msg, _ = through_rclpy(convert.clock_msg(10**6 * NS_PER_S + 17), Clock)
+    assert convert.ns_of(msg.clock) == 10**6 * NS_PER_S + 17
 
 
 @pytest.mark.parametrize(
