@@ -21,9 +21,9 @@ from huygens_ros.nodes.common import (
     spin,
 )
 from huygens_ros.nodes.watch import Watcher, foreign, publish_identity, went_back
-from huygens_ros.ros import convert, topics
+from huygens_ros.ros import cdr, convert, qos, topics
 from huygens_ros.ros.peers import LOSS_TIMEOUT
-from huygens_ros.sim.lockstep import DONE, ClockProcess, check_delays
+from huygens_ros.sim.lockstep import ClockProcess, ClockState, check_delays
 from huygens_ros.sim.params import SOUND_SPEED_ALUMINIUM, ClockParams
 from huygens_ros.sim.pendulum import INF
 
@@ -99,18 +99,18 @@ class ClockNode(Node):
                                loss_timeout=loss_timeout, done=self._peer_done)
         self.last_stamp = [-1] * n
         self.refused: str | None = None  # a stranger's message, refused
-        data, status = topics.data_qos(), topics.status_qos(lease)
+        data, status = qos.data_qos(), qos.status_qos(lease)
         self.pub_impact = self.create_publisher(Header, topics.IMPACTS, data)
         self.pub_status = self.create_publisher(Int64MultiArray, topics.lockstep(me), status)
         self.pub_motion = self.create_publisher(Float64MultiArray, topics.motion(me), data)
-        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.clock_qos())
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, qos.clock_qos())
         # Who must be listening before the first kick, or it would be lost (volatile QoS).
         a, g = int(with_analyzer), int(with_photogate)
         self.expected = {
             self.pub_impact: n - 1 + a, self.pub_status: n - 1 + g + a,
             self.pub_motion: g + a, self.pub_clock: a,
         }
-        # Raw: the stamps are read straight from the CDR bytes (see convert), on the
+        # Raw: the stamps are read straight from the CDR bytes (see ros/cdr.py), on the
         # critical path of every kick.
         self.create_subscription(Header, topics.IMPACTS, self.on_impact, data, raw=True)
         for j, name in enumerate(self.names):
@@ -123,7 +123,7 @@ class ClockNode(Node):
             )
         self.ack = -INF if with_analyzer else INF
         if with_analyzer:
-            self.create_subscription(Int64, topics.ACK, self.on_ack, topics.latched_qos())
+            self.create_subscription(Int64, topics.ACK, self.on_ack, qos.latched_qos())
         self.kicks_sent = 0
         self.motion_sent = 0
         self.callbacks = 0
@@ -131,7 +131,7 @@ class ClockNode(Node):
     # -- callbacks: only hand values to the protocol ----------------------------------------
     def on_impact(self, raw: bytes) -> None:
         self.callbacks += 1
-        name, stamp = convert.parse_header_cdr(raw)
+        name, stamp = cdr.parse_header(raw)
         if name not in self.names:
             self._refuse(f"frame_id '{name}' is not a clock of this run")
             return
@@ -158,13 +158,13 @@ class ClockNode(Node):
             self.callbacks += 1
             if self.proc.gone[j]:
                 self.watcher.alive(j, "a status of it arrived after the loss")
-            self.proc.on_status(convert.parse_status_cdr(raw, n))
+            self.proc.on_status(cdr.parse_status(raw, n))
 
         return cb
 
     def _peer_done(self, j: int) -> bool:
         s = self.proc.status[j]
-        return s is not None and s.state == DONE
+        return s is not None and s.state == ClockState.DONE
 
     def watch_peers(self, executor) -> None:  # noqa: ANN001
         """Run on without a peer only once it is known dead (see peers)."""

@@ -7,12 +7,11 @@ import pytest
 
 from huygens_ros.errors import ParameterError
 from huygens_ros.sim.lockstep import (
-    DONE,
     NEVER,
     NO_END,
-    RETIRED,
     STATUS_HEAD,
     ClockProcess,
+    ClockState,
     Status,
     check_delays,
     float_bits,
@@ -24,6 +23,7 @@ from huygens_ros.sim.params import (
     PAPER_RHO,
     PAPER_T0,
     ClockParams,
+    StopMode,
     WallParams,
 )
 from huygens_ros.sim.pendulum import INF, Pendulum
@@ -97,7 +97,7 @@ def test_a_chain_equals_the_core() -> None:
 
 @pytest.mark.parametrize("mode", ["hold", "run_down"])
 @pytest.mark.parametrize("who", [0, 1])
-def test_a_stopped_clock_equals_the_core(mode: str, who: int) -> None:
+def test_a_stopped_clock_equals_the_core(mode: StopMode, who: int) -> None:
     clocks = paper_pair(1.5e-4)
     clocks[who] = ClockParams(omega=clocks[who].omega, initial_phase=clocks[who].initial_phase,
                               noise=PAPER_RHO, stop_at_period=120, stop_mode=mode)
@@ -170,8 +170,8 @@ def test_pacing_the_first_clock_does_not_change_the_run() -> None:
 
 # -- the status message ---------------------------------------------------------------------
 def test_status_round_trips_through_its_numbers() -> None:
-    s = Status(index=2, promise=NEVER, kicks=17, state=RETIRED, end_bits=float_bits(12.5),
-               motion=4, time=2**62, seen=(3, 0, 17, 2**40))
+    s = Status(index=2, promise=NEVER, kicks=17, state=ClockState.STOPPED,
+               end_bits=float_bits(12.5), motion=4, time=2**62, seen=(3, 0, 17, 2**40))
     data = s.encode()
     assert len(data) == STATUS_HEAD + 4
     assert Status.decode(data, 4) == s
@@ -231,7 +231,7 @@ def test_a_clock_whose_peer_is_lost_runs_alone() -> None:
     solo = Pendulum(p.params)
     assert [k.stamp for k in kicks] == [stamp_ns(solo.kick()) for _ in range(5)]
     assert all(k.leader for k in kicks)
-    assert p.done and status is not None and status.state == DONE
+    assert p.done and status is not None and status.state == ClockState.DONE
 
 
 def test_losing_the_first_clock_ends_the_run_at_its_reference_time() -> None:
