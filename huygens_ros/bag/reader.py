@@ -48,7 +48,9 @@ _DECODE_ERRORS: tuple[type[BaseException], ...] = (
 )
 
 
-class TopicInfo(NamedTuple):
+# A dataclass, not a NamedTuple: a field named `count` would shadow tuple.count.
+@dataclass(frozen=True)
+class TopicInfo:
     """One topic of a bag: type, offered QoS profiles (metadata v9 dicts), message count."""
 
     msgtype: str
@@ -244,7 +246,8 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
     if compression == "lz4":
         import lz4.frame
 
-        return lz4.frame.decompress(data)
+        out: bytes = lz4.frame.decompress(data)  # lz4 ships no type information
+        return out
     if compression == "":
         return data
     raise McapError(f"unsupported chunk compression {compression!r}")
@@ -418,7 +421,7 @@ class BagReader:
         except OSError as exc:
             msg = f"{self.mcap_path}: cannot read: {exc.strerror}"
             raise BagError(msg) from None
-        except (*_DECODE_ERRORS, IndexError) as exc:
+        except _DECODE_ERRORS + (IndexError,) as exc:
             msg = (
                 f"{self.path}: MCAP corrupt after {position} ({type(exc).__name__}: {exc}); "
                 f"{_repair_hint(self.path)}"
@@ -547,6 +550,8 @@ def deserialize(msgtype: str, raw: bytes) -> Any:
     cls = schemas.message_class(msgtype)
     try:
         return deserialize_message(raw, cls)
-    except Exception as exc:  # rclpy raises its own C-level error types
+    # rclpy's C layer raises its own error types (RMWError) and, through the generated
+    # message classes, whatever their setters raise: anything here is a bad message.
+    except Exception as exc:  # noqa: BLE001
         msg = f"cannot deserialize {len(raw)} bytes as {msgtype}: {exc}"
         raise BagError(msg) from None

@@ -23,9 +23,9 @@ import zlib
 from array import array
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
-from mcap.data_stream import ReadDataStream, RecordBuilder
+from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import Channel, Header, McapRecord, Message, Metadata, Schema
 
@@ -38,6 +38,7 @@ from huygens_ros.bag.reader import (
     _Index,
     _summary_record,
 )
+from huygens_ros.bag.writer import encode_record
 
 _HEAD = struct.Struct("<BQ")
 _CHUNK_FIELDS = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, name length
@@ -144,18 +145,22 @@ class Scan:
         return next((m for _, _, m in self.metadata if m.name == name), None)
 
 
-def _encode(record: McapRecord) -> bytes:
-    builder = RecordBuilder()
-    record.write(builder)
-    return builder.end()
+_R = TypeVar("_R", bound=McapRecord)
+
+# The records a resynchronising scan parses whole to trust them (a chunk is checked by its CRC).
+_SMALL_RECORDS: dict[int, Callable[[ReadDataStream], McapRecord]] = {
+    Opcode.SCHEMA: Schema.read,
+    Opcode.CHANNEL: Channel.read,
+    Opcode.METADATA: Metadata.read,
+}
 
 
-def _exact(read: Callable[[ReadDataStream], Any], record: bytes) -> Any:
+def _exact(read: Callable[[ReadDataStream], _R], record: bytes) -> _R:
     """Parse a record's body; it must re-encode to the same bytes (no slack, no cut)."""
     try:
         parsed = read(ReadDataStream(io.BytesIO(record[9:])))
-        ok = _encode(parsed) == record
-    except (*_DECODE_ERRORS, UnicodeDecodeError) as exc:
+        ok = encode_record(parsed) == record
+    except _DECODE_ERRORS + (UnicodeDecodeError,) as exc:
         raise Bad(f"{type(exc).__name__}: {exc}") from None
     if not ok:
         raise Bad("fields do not fill the record exactly")
@@ -236,7 +241,7 @@ def _read_summary(mm: Any, size: int) -> tuple[Summary | None, str | None]:
                 return None, "summary damaged (a record overruns it)"
             _summary_record(index, opcode, mm[pos + 9 : pos + 9 + length])
             pos += 9 + length
-    except (*_DECODE_ERRORS, UnicodeDecodeError):
+    except _DECODE_ERRORS + (UnicodeDecodeError,):
         return None, "summary damaged (a record does not parse)"
     if index.statistics is None:
         return None, "summary has no statistics"
@@ -429,16 +434,12 @@ class _Scanner:
         """Whether a record that passes its checks starts at `pos` (state unchanged)."""
         try:
             opcode, end = self._frame(pos)
-            record = None if opcode == Opcode.CHUNK else self.mm[pos:end]
             if opcode == Opcode.CHUNK:
                 self._parse_chunk(pos, end)
                 return True
-            if opcode == Opcode.SCHEMA:
-                _exact(Schema.read, record)
-            elif opcode == Opcode.CHANNEL:
-                _exact(Channel.read, record)
-            elif opcode == Opcode.METADATA:
-                _exact(Metadata.read, record)
+            read = _SMALL_RECORDS.get(opcode)
+            if read is not None:
+                _exact(read, self.mm[pos:end])
             elif opcode == Opcode.MESSAGE_INDEX:
                 (length,) = struct.unpack_from("<I", self.mm, pos + 11)
                 if length != end - pos - 15 or length % 16:

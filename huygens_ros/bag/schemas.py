@@ -25,8 +25,6 @@ from huygens_ros.errors import BagError
 # The graph only uses standard messages; anything else in a bag means it is not ours, and a
 # reader could not deserialize it without the package anyway.
 KNOWN_PACKAGES = ("std_msgs", "rosgraph_msgs")
-# Packages that known types depend on (their definitions are embedded, never recorded).
-_DEPENDENCY_PACKAGES = ("builtin_interfaces",)
 
 SEPARATOR = "=" * 80 + "\n"
 SCHEMA_ENCODING = "ros2msg"
@@ -209,10 +207,11 @@ def message_class(msgtype: str) -> type:
     name = check_known(msgtype)
     pkg, sub, typ = name.split("/")
     try:
-        return getattr(importlib.import_module(f"{pkg}.{sub}"), typ)
+        cls: type = getattr(importlib.import_module(f"{pkg}.{sub}"), typ)
     except (ImportError, AttributeError) as exc:
         msg = f"cannot import the Python class of {name}: {exc}"
         raise BagError(msg) from None
+    return cls
 
 
 def normalize_qos(profile: dict[str, Any]) -> dict[str, Any]:

@@ -179,10 +179,12 @@ _MAGIC = b"\x89MCAP0\r\n"
 _COPY_BLOCK = 1 << 20
 
 
-def _record(record: McapRecord) -> bytes:
+def encode_record(record: McapRecord) -> bytes:
+    """One record's bytes: opcode, length and body."""
     builder = RecordBuilder()
     record.write(builder)
-    return builder.end()
+    data: bytes = builder.end()  # mcap leaves RecordBuilder.end unannotated
+    return data
 
 
 def _compressor(compression: str) -> Callable[[bytes], bytes]:
@@ -193,7 +195,8 @@ def _compressor(compression: str) -> Callable[[bytes], bytes]:
     if compression == "lz4":
         import lz4.frame
 
-        return lz4.frame.compress
+        compress: Callable[[bytes], bytes] = lz4.frame.compress  # lz4 ships no types
+        return compress
     return bytes
 
 
@@ -238,7 +241,7 @@ class McapFileWriter:
         self._end_ns = 0
         self._reset_chunk()
         self._emit(_MAGIC)
-        self._emit(_record(Header(profile=schemas.PROFILE, library=library)))
+        self._emit(encode_record(Header(profile=schemas.PROFILE, library=library)))
         self._finished = False
 
     @property
@@ -262,7 +265,7 @@ class McapFileWriter:
         sid = len(self._schemas) + 1 if schema_id is None else schema_id
         schema = Schema(id=sid, data=data, encoding=encoding, name=name)
         self._schemas[schema.id] = schema
-        self._emit(_record(schema))
+        self._emit(encode_record(schema))
         return schema.id
 
     def add_channel(
@@ -283,12 +286,12 @@ class McapFileWriter:
         )
         self._channels[channel.id] = channel
         self._channel_counts[channel.id] = 0
-        self._emit(_record(channel))
+        self._emit(encode_record(channel))
         return channel.id
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         offset = self._pos
-        record = _record(Metadata(name=name, metadata=dict(data)))
+        record = encode_record(Metadata(name=name, metadata=dict(data)))
         self._emit(record)
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(record), name=name))
 
@@ -324,7 +327,7 @@ class McapFileWriter:
         if self._finished:
             return
         self.flush()
-        self._emit(_record(DataEnd(data_section_crc=0)))
+        self._emit(encode_record(DataEnd(data_section_crc=0)))
         summary_start = self._pos
         crc = 0
         offsets: list[SummaryOffset] = []
@@ -338,19 +341,19 @@ class McapFileWriter:
             if self._pos > start:
                 offsets.append(SummaryOffset(opcode, start, self._pos - start))
 
-        group(Opcode.SCHEMA, (_record(s) for s in self._schemas.values()))
-        group(Opcode.CHANNEL, (_record(c) for c in self._channels.values()))
-        group(Opcode.STATISTICS, [_record(self._statistics())])
+        group(Opcode.SCHEMA, (encode_record(s) for s in self._schemas.values()))
+        group(Opcode.CHANNEL, (encode_record(c) for c in self._channels.values()))
+        group(Opcode.STATISTICS, [encode_record(self._statistics())])
         self._spill.seek(0)
         group(Opcode.CHUNK_INDEX, iter(lambda: self._spill.read(_COPY_BLOCK), b""))
-        group(Opcode.METADATA_INDEX, (_record(m) for m in self._metadata_indexes))
+        group(Opcode.METADATA_INDEX, (encode_record(m) for m in self._metadata_indexes))
         summary_offset_start = self._pos
-        for blob in [_record(o) for o in offsets]:
+        for blob in [encode_record(o) for o in offsets]:
             crc = zlib.crc32(blob, crc)
             self._emit(blob)
         footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start)
         crc = zlib.crc32(footer_head, crc)
-        self._emit(_record(Footer(summary_start, summary_offset_start, crc)))
+        self._emit(encode_record(Footer(summary_start, summary_offset_start, crc)))
         self._emit(_MAGIC)
         self._out.flush()
         self._spill.close()
@@ -379,7 +382,7 @@ class McapFileWriter:
     def _write_chunk(self) -> None:
         data = bytes(self._chunk)
         compressed = self._compress(data)
-        record = _record(
+        record = encode_record(
             Chunk(
                 compression=self._compression,
                 data=compressed,
@@ -460,7 +463,7 @@ class McapFileWriter:
             self._emit(_INDEX_HEADER.pack(0x07, 6 + len(body), channel_id, len(body)))
             self._emit(body)
         info.message_index_length = self._pos - index_start
-        self._spill.write(_record(info))
+        self._spill.write(encode_record(info))
         start, end = info.message_start_time, info.message_end_time
         if self._message_count == 0:
             self._start_ns, self._end_ns = start, end
@@ -487,7 +490,9 @@ class McapFileWriter:
 class _Topic:
     __slots__ = ("name", "msgtype", "qos", "channel_id", "count")
 
-    def __init__(self, name: str, msgtype: str, qos: list[dict[str, Any]], channel_id: int):
+    def __init__(
+        self, name: str, msgtype: str, qos: list[dict[str, Any]], channel_id: int
+    ) -> None:
         self.name = name
         self.msgtype = msgtype
         self.qos = qos

@@ -49,8 +49,9 @@ def _recorder(path: Path) -> subprocess.Popen[str]:
         text=True,
         env={**os.environ, "PYTHONPATH": str(REPO)},
     )
+    assert child.stdout is not None
     ready, _, _ = select.select([child.stdout], [], [], 60)
-    assert ready and child.stdout is not None, "the recorder did not start in 60 s"
+    assert ready, "the recorder did not start in 60 s"
     line = child.stdout.readline()
     assert line == "ready\n", child.stderr.read() if child.stderr else line
     return child

@@ -156,10 +156,9 @@ def test_garbage_mcap(tmp_path: Path) -> None:
 
 def _chunk_offsets(mcap: Path) -> list[tuple[int, int]]:
     with open(mcap, "rb") as fh:
-        return [
-            (c.chunk_start_offset, c.chunk_length)
-            for c in make_reader(fh).get_summary().chunk_indexes
-        ]
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    return [(c.chunk_start_offset, c.chunk_length) for c in summary.chunk_indexes]
 
 
 def test_corrupt_chunk_is_reported_when_read(good: Path, tmp_path: Path) -> None:
@@ -252,7 +251,9 @@ def test_a_corrupt_message_index_is_reported(wide: Path, tmp_path: Path) -> None
     bag = copy(wide, tmp_path)
     mcap = bag / "bag_0.mcap"
     with open(mcap, "rb") as fh:
-        chunk = make_reader(fh).get_summary().chunk_indexes[3]
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    chunk = summary.chunk_indexes[3]
     data = bytearray(mcap.read_bytes())
     # The first entry of /t7's index in chunk 3: point it into the middle of a record.
     entry = chunk.message_index_offsets[8] + 15 + 8

@@ -19,6 +19,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
+from rosbags.interfaces import ConnectionExtRosbag2
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import (
     Bool,
@@ -40,6 +41,11 @@ REPO = Path(__file__).resolve().parents[2]
 SEC = 1_000_000_000
 PERIOD_NS = 1_400_000_000  # about the paper's clock period
 
+# One message to write: topic, type, log time, the rclpy message.
+Msg = tuple[str, str, int, Any]
+# A recorded bag, the messages written into it and their serialized bytes.
+Recorded = tuple[Path, list[Msg], list[bytes]]
+
 
 def plain(obj: Any) -> Any:
     """A message from rclpy, rosbags or mcap_ros2 as nested plain Python values."""
@@ -60,9 +66,9 @@ def plain(obj: Any) -> Any:
     return obj
 
 
-def synthetic(periods: int, *, clocks: int = 2) -> list[tuple[str, str, int, Any]]:
+def synthetic(periods: int, *, clocks: int = 2) -> list[Msg]:
     """The graph's traffic for `periods` simulated periods: every topic and type."""
-    out: list[tuple[str, str, int, Any]] = []
+    out: list[Msg] = []
     for k in range(periods):
         t = k * PERIOD_NS
         for c in range(1, clocks + 1):
@@ -102,8 +108,8 @@ def synthetic(periods: int, *, clocks: int = 2) -> list[tuple[str, str, int, Any
     return out
 
 
-def record(path: Path, msgs: list[tuple[str, str, int, Any]], **options: Any) -> list[bytes]:
-    raws = []
+def record(path: Path, msgs: list[Msg], **options: Any) -> list[bytes]:
+    raws: list[bytes] = []
     with BagWriter(path, metadata={"seed": 7, "config": {"eps": 1e-3}}, **options) as w:
         for topic, msgtype, t, msg in msgs:
             w.add_topic(topic, msgtype)
@@ -121,14 +127,14 @@ def by_topic(items: list[tuple[str, int, Any]]) -> dict[str, list[tuple[int, Any
 
 
 @pytest.fixture(scope="module")
-def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list, list[bytes]]:
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> Recorded:
     path = tmp_path_factory.mktemp("bags") / "run"
     msgs = synthetic(40)
     raws = record(path, msgs)
     return path, msgs, raws
 
 
-def test_every_message_reads_back_with_rosbags(recorded: tuple) -> None:
+def test_every_message_reads_back_with_rosbags(recorded: Recorded) -> None:
     path, msgs, raws = recorded
     expected = by_topic(
         [(tp, t, (raw, plain(m))) for (tp, _, t, m), raw in zip(msgs, raws, strict=True)]
@@ -146,7 +152,7 @@ def test_every_message_reads_back_with_rosbags(recorded: tuple) -> None:
     assert [t for _, t, _ in got] == sorted(t for _, t, _ in got)
 
 
-def test_every_message_reads_back_with_mcap_ros2(recorded: tuple) -> None:
+def test_every_message_reads_back_with_mcap_ros2(recorded: Recorded) -> None:
     path, msgs, raws = recorded
     expected = by_topic(
         [(tp, t, (raw, plain(m))) for (tp, _, t, m), raw in zip(msgs, raws, strict=True)]
@@ -156,15 +162,18 @@ def test_every_message_reads_back_with_mcap_ros2(recorded: tuple) -> None:
     with open(mcap_file, "rb") as fh:
         reader = make_reader(fh, validate_crcs=True, decoder_factories=[DecoderFactory()])
         assert reader.get_header().profile == "ros2"
-        stats = reader.get_summary().statistics
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        stats = summary.statistics
         for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
-            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            assert schema is not None and schema.encoding == "ros2msg"
+            assert channel.message_encoding == "cdr"
             got.append((channel.topic, message.log_time, (message.data, plain(decoded))))
     assert stats.message_count == len(msgs)
     assert by_topic(got) == expected
 
 
-def test_our_reader_agrees(recorded: tuple) -> None:
+def test_our_reader_agrees(recorded: Recorded) -> None:
     path, msgs, raws = recorded
     bag = open_bag(path)
     assert {tp: info.count for tp, info in bag.topics.items()} == {
@@ -181,14 +190,14 @@ def test_our_reader_agrees(recorded: tuple) -> None:
     assert bag.deserialize("std_msgs/msg/Header", header).frame_id == "clock_1"
 
 
-def _counts(msgs: list) -> dict[str, int]:
+def _counts(msgs: list[Msg]) -> dict[str, int]:
     out: dict[str, int] = {}
     for topic, *_ in msgs:
         out[topic] = out.get(topic, 0) + 1
     return out
 
 
-def test_metadata_yaml_is_rosbag2_v9(recorded: tuple) -> None:
+def test_metadata_yaml_is_rosbag2_v9(recorded: Recorded) -> None:
     path, msgs, _ = recorded
     doc = yaml.safe_load((path / "metadata.yaml").read_text())
     info = doc["rosbag2_bagfile_information"]
@@ -216,12 +225,13 @@ def test_metadata_yaml_is_rosbag2_v9(recorded: tuple) -> None:
     assert yaml.safe_load(info["custom_data"]["config"]) == {"eps": 1e-3}
 
 
-def test_mcap_records_are_what_rosbag2_writes(recorded: tuple) -> None:
+def test_mcap_records_are_what_rosbag2_writes(recorded: Recorded) -> None:
     path, _, _ = recorded
     with open(path / "run_0.mcap", "rb") as fh:
         reader = make_reader(fh)
         summary = reader.get_summary()
         records = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert summary is not None and summary.statistics is not None
     schemas_by_name = {s.name: s for s in summary.schemas.values()}
     header = schemas_by_name["std_msgs/msg/Header"]
     assert header.encoding == "ros2msg"
@@ -250,6 +260,7 @@ def test_qos_profiles_are_recorded_and_read_back(tmp_path: Path) -> None:
     assert profile["durability"] == "transient_local" and profile["liveliness"] == "automatic"
     with AnyReader([tmp_path / "q"]) as reader:
         (conn,) = reader.connections
+        assert isinstance(conn.ext, ConnectionExtRosbag2)
         (qos,) = conn.ext.offered_qos_profiles
         assert qos.reliability.name == "BEST_EFFORT" and qos.depth == 5
         assert len(list(reader.messages())) == 1
@@ -266,7 +277,9 @@ def test_chunks_close_every_simulated_second(tmp_path: Path) -> None:
     msgs = synthetic(30)  # 42 s of simulated time, a few kB: far below chunk_size
     record(tmp_path / "c", msgs, flush_every_ns=SEC)
     with open(tmp_path / "c" / "c_0.mcap", "rb") as fh:
-        chunks = make_reader(fh).get_summary().chunk_indexes
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    chunks = summary.chunk_indexes
     # The rule, on the high-water mark of log time: a new chunk once 1 s has passed.
     expected, began, high = 0, None, -1
     for _, _, t, _ in msgs:
@@ -283,7 +296,9 @@ def test_chunks_close_every_simulated_second(tmp_path: Path) -> None:
 def test_chunk_size_bounds_chunks(tmp_path: Path) -> None:
     record(tmp_path / "s", synthetic(50), chunk_size=4096, flush_every_ns=10**15)
     with open(tmp_path / "s" / "s_0.mcap", "rb") as fh:
-        chunks = make_reader(fh).get_summary().chunk_indexes
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    chunks = summary.chunk_indexes
     assert len(chunks) > 5
     assert max(c.uncompressed_size for c in chunks) < 4096 + 1024
 
