@@ -85,7 +85,7 @@ def child_setup(*, nice: int = 0) -> Callable[[], None]:
 @dataclass
 class Node:
     name: str
-    proc: subprocess.Popen
+    proc: subprocess.Popen[bytes]
     started: float = field(default_factory=time.monotonic)
     interrupted: bool = False  # the launcher sent it a stop signal
 

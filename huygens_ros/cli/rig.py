@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 from huygens_ros import __version__
 from huygens_ros.cli import args as cli_args
@@ -24,6 +25,9 @@ from huygens_ros.ros import checks, config
 from huygens_ros.ros.env import VALID_DOMAINS, VALID_TEXT, DomainLease, ros_defaults
 from huygens_ros.sim import theory
 from huygens_ros.sim.params import ClockParams
+
+if TYPE_CHECKING:
+    from huygens_ros.bag.reader import BagReader
 
 PLAY_LEAD = 500.0  # s of simulated time the player may run ahead of the analyzer's ack
 
@@ -99,7 +103,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 # -- run ------------------------------------------------------------------------------------
-def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict]:
+def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict[str, Any]]:
     """Each node's parameters for this run, and the run's description for the bag."""
     if not 2 <= args.clocks <= MAX_CLOCKS:
         raise UsageError(f"--clocks {args.clocks}: must be in 2..{MAX_CLOCKS}")
@@ -179,7 +183,7 @@ def predictions(c1: ClockParams, c2: ClockParams, values: dict[str, object]) -> 
     """
     omega = 0.5 * (c1.omega + c2.omega)
     eps = 0.5 * (c1.omega - c2.omega)
-    alpha = float(values.get("alpha", 7e-4))  # type: ignore[arg-type]
+    alpha = float(cast(float, values.get("alpha", 7e-4)))  # a number: checks.clock saw it
     out: dict[str, float] = {}
     # Far from the paper's regime (mu = 1e10, say) the formulas divide by zero: then
     # there is no prediction to compare with, which the summary shows by leaving it out.
@@ -199,7 +203,7 @@ def predictions(c1: ClockParams, c2: ClockParams, values: dict[str, object]) -> 
 
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-WHY = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated (SIGTERM)",
+WHY: dict[int, str] = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated (SIGTERM)",
        signal.SIGHUP: "hangup (the terminal closed)"}
 # A node that ended cleanly while its peers or sources still ran gets this long before the
 # run calls it early: a clock's last messages may take 3 s to be acknowledged, and more
@@ -400,7 +404,7 @@ def cmd_play(args: argparse.Namespace) -> int:
     return launch(nodes, domain=args.domain_id, order=order, exes=exes, roles=roles, env=env)
 
 
-def _played_counts(bag, args: argparse.Namespace) -> dict[str, int]:  # noqa: ANN001
+def _played_counts(bag: BagReader, args: argparse.Namespace) -> dict[str, int]:
     """How many messages of each topic the player will send the analyzer.
 
     The analyzer ends when it has them all: the statuses say when the clocks finished,

@@ -66,8 +66,10 @@ def run_info(rec: logs.Recording, clocks: list[cleaning.CleanClock], *, max_gap:
     }
 
 
-def import_files(files: Sequence[Path], out: Path, *, max_gap: int = cleaning.MAX_GAP,
-                 window: int = DEFAULT_WINDOW) -> tuple[list[cleaning.CleanClock], dict]:
+def import_files(
+    files: Sequence[Path], out: Path, *, max_gap: int = cleaning.MAX_GAP,
+    window: int = DEFAULT_WINDOW,
+) -> tuple[list[cleaning.CleanClock], dict[str, Any]]:
     """Read, clean and write; returns the cleaned clocks and the analysis summary."""
     recording._check_out(out)
     rec = logs.read(files)

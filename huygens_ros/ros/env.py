@@ -13,7 +13,9 @@ import os
 import socket
 import sys
 import tempfile
+from collections.abc import MutableMapping
 from pathlib import Path
+from typing import TypeVar, overload
 
 from huygens_ros.errors import HuygensError, ParameterError
 
@@ -35,9 +37,20 @@ class DomainInUse(HuygensError):
     """No ROS_DOMAIN_ID could be leased (held by a run here, or in use on the wire)."""
 
 
-def ros_defaults(env: dict[str, str] | None = None) -> dict[str, str]:
-    """Set (without overriding the user's choices) what a ROS process here needs."""
-    env = os.environ if env is None else env
+_Env = TypeVar("_Env", bound=MutableMapping[str, str])
+
+
+@overload
+def ros_defaults() -> MutableMapping[str, str]: ...
+@overload
+def ros_defaults(env: _Env) -> _Env: ...
+def ros_defaults(env: MutableMapping[str, str] | None = None) -> MutableMapping[str, str]:
+    """Set (without overriding the user's choices) what a ROS process here needs.
+
+    In `env` (returned), or else in this process's own environment (os.environ).
+    """
+    if env is None:
+        env = os.environ
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     # Measured here: asynchronous publishing costs less CPU (57 against 92 us a publish)
@@ -47,7 +60,7 @@ def ros_defaults(env: dict[str, str] | None = None) -> dict[str, str]:
     paths = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     if prefix not in paths:
         env["AMENT_PREFIX_PATH"] = os.pathsep.join([prefix, *paths])
-    return env  # type: ignore[return-value]
+    return env
 
 
 def metatraffic_port(domain: int, participant: int = 0) -> int:

@@ -31,6 +31,7 @@ import stat
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import yaml
 
@@ -45,7 +46,8 @@ MAX_BYTES = 1 << 20
 # add one each.  Deeper is not a parameter file.
 MAX_DEPTH = 32
 
-Value = bool | int | float | str | list[bool] | list[int] | list[float] | list[str]
+ScalarValue = bool | int | float | str
+Value = ScalarValue | list[bool] | list[int] | list[float] | list[str]
 
 _LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 _TRUE = {"Y", "y", "yes", "Yes", "YES", "true", "True", "TRUE", "on", "On", "ON"}
@@ -64,7 +66,7 @@ _TINY = sys.float_info.min
 
 
 # -- scalars ---------------------------------------------------------------------------------
-def scalar(text: str, *, quoted: bool = False, tag: str | None = None) -> Value:
+def scalar(text: str, *, quoted: bool = False, tag: str | None = None) -> ScalarValue:
     """The value rcl gives one scalar (parse.c get_value)."""
     if quoted or tag == "tag:yaml.org,2002:str":
         return text
@@ -231,6 +233,8 @@ class _Builder:
         self.documents = 0
 
     def take(self, event: yaml.Event) -> None:
+        # The stubs allow an event without a mark; the parser marks every one it makes.
+        assert event.start_mark is not None
         line = event.start_mark.line + 1
         if isinstance(event, yaml.ScalarEvent):  # the common case first
             node = Scalar(event.value, event.style in ('"', "'"), event.tag, line)
@@ -379,25 +383,29 @@ def _params(m: Map, prefix: str | None, node: str, source: str, params: dict[str
         lines[name] = key.line
 
 
+def _scalar_value(node: Scalar, where: str, source: str) -> ScalarValue:
+    if node.value == "" and not node.quoted:
+        raise _error(source, node.line, f"{where} has no value")
+    return scalar(node.value, quoted=node.quoted, tag=node.tag)
+
+
 def _value(node: Scalar | Seq, where: str, source: str) -> Value:
     if isinstance(node, Scalar):
-        if node.value == "" and not node.quoted:
-            raise _error(source, node.line, f"{where} has no value")
-        return scalar(node.value, quoted=node.quoted, tag=node.tag)
+        return _scalar_value(node, where, source)
     if not node.items:
         raise _error(source, node.line, f"{where} is an empty list: ROS 2 cannot tell its "
                      "type (give at least one value)")
-    values: list = []
+    values: list[ScalarValue] = []
     for item in node.items:
         if not isinstance(item, Scalar):
             raise _error(source, item.line, f"{where}: a list of lists or mappings is not a "
                          "ROS 2 parameter")
-        values.append(_value(item, where, source))
+        values.append(_scalar_value(item, where, source))
     kinds = {kind(v) for v in values}
     if len(kinds) > 1:
         raise _error(source, node.line, f"{where} mixes {' and '.join(sorted(kinds))} values: "
                      "a ROS 2 list holds one type (write 1.0, not 1, for a double)")
-    return values
+    return cast(Value, values)  # of one kind: checked just above
 
 
 def kind(value: object) -> str:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import TypedDict, Unpack
 
 import numpy as np
+import numpy.typing as npt
 
 from huygens_ros.errors import ParameterError
 
@@ -111,7 +113,8 @@ class ClockParams:
         return self.h**2 * self.omega / (8.0 * self.mu) + 2.0 * self.mu / self.omega
 
 
-@dataclass(frozen=True)
+# Its own __init__: `delay` may be left out (zero), yet is always a matrix once made.
+@dataclass(frozen=True, init=False)
 class WallParams:
     """The wall: who knocks whom, and how late.
 
@@ -121,10 +124,10 @@ class WallParams:
     """
 
     alpha: np.ndarray
-    delay: np.ndarray = field(default=None)  # type: ignore[assignment]
+    delay: np.ndarray
 
-    def __post_init__(self) -> None:
-        alpha = np.array(self.alpha, dtype=float)
+    def __init__(self, alpha: npt.ArrayLike, delay: npt.ArrayLike | None = None) -> None:
+        alpha = np.array(alpha, dtype=float)
         n = alpha.shape[0] if alpha.ndim == 2 else 0
         if alpha.ndim != 2 or alpha.shape != (n, n):
             raise ParameterError("alpha", alpha.shape, "a square N x N matrix")
@@ -134,7 +137,7 @@ class WallParams:
             raise ParameterError("alpha", alpha.tolist(), "finite numbers (no NaN or inf)")
         if np.any(np.diag(alpha) != 0.0):
             raise ParameterError("alpha", np.diag(alpha).tolist(), "zero on the diagonal")
-        delay = np.zeros((n, n)) if self.delay is None else np.array(self.delay, dtype=float)
+        delay = np.zeros((n, n)) if delay is None else np.array(delay, dtype=float)
         if delay.shape != (n, n):
             raise ParameterError("delay", delay.shape, f"a {n} x {n} matrix")
         if not np.all(np.isfinite(delay)) or np.any(delay < 0.0):
@@ -179,9 +182,23 @@ class WallParams:
         return cls(alpha=wall.alpha, delay=np.abs(x[:, None] - x[None, :]) / sound_speed)
 
 
-def detuned_pair(omega: float, eps: float, **clock: object) -> tuple[ClockParams, ClockParams]:
+class ClockOptions(TypedDict, total=False):
+    """ClockParams' fields but omega, as keyword arguments."""
+
+    mu: float
+    h: float
+    initial_phase: float
+    amplitude: float | None
+    noise: float
+    stop_at_period: int
+    stop_mode: str
+
+
+def detuned_pair(
+    omega: float, eps: float, **clock: Unpack[ClockOptions]
+) -> tuple[ClockParams, ClockParams]:
     """The paper's pair: omega_1 = omega + eps (the faster), omega_2 = omega - eps."""
     return (
-        ClockParams(omega=omega + eps, **clock),  # type: ignore[arg-type]
-        ClockParams(omega=omega - eps, **clock),  # type: ignore[arg-type]
+        ClockParams(omega=omega + eps, **clock),
+        ClockParams(omega=omega - eps, **clock),
     )

@@ -16,13 +16,13 @@ SLEEPER = [sys.executable, "-c", "import signal, time; signal.signal(signal.SIGI
            "signal.SIG_DFL); print('ready', flush=True); time.sleep(60)"]
 
 
-def _sleeper() -> subprocess.Popen:
-    proc = subprocess.Popen(SLEEPER, start_new_session=True, stdout=subprocess.PIPE, text=True)
-    assert proc.stdout.readline().strip() == "ready"
+def _sleeper() -> subprocess.Popen[bytes]:
+    proc = subprocess.Popen(SLEEPER, start_new_session=True, stdout=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stdout.readline().strip() == b"ready"
     return proc
 
 
-def _wait(proc: subprocess.Popen, timeout: float = 20) -> int:
+def _wait(proc: subprocess.Popen[bytes] | subprocess.Popen[str], timeout: float = 20) -> int:
     return proc.wait(timeout=timeout)
 
 
@@ -50,6 +50,7 @@ _PARENT = textwrap.dedent("""
 def test_a_child_gets_sigterm_when_its_launcher_is_killed() -> None:
     parent = subprocess.Popen([sys.executable, "-c", _PARENT], stdout=subprocess.PIPE,
                               text=True)
+    assert parent.stdout is not None
     child = int(parent.stdout.readline())
     parent.kill()
     _wait(parent)

@@ -18,20 +18,24 @@ def one_line(capsys: pytest.CaptureFixture[str]) -> str:
     return err[0]
 
 
-def test_record_into_a_file_is_refused(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_record_into_a_file_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     f = tmp_path / "file"
     f.write_text("x")
     assert rig.main(["run", "--periods", "5", "--record", str(f)]) == 2
     assert f"--record {f}: exists and is not a directory" in one_line(capsys)
 
 
-def test_summary_into_a_directory_is_refused(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_summary_into_a_directory_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert rig.main(["run", "--periods", "5", "--summary", str(tmp_path)]) == 2
     assert f"--summary {tmp_path}: is a directory" in one_line(capsys)
     assert list(tmp_path.parent.glob(f"{tmp_path.name}.tmp")) == []
 
 
-def test_summary_where_nothing_can_be_written_is_refused(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_summary_where_nothing_can_be_written_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     target = Path("/proc/huygens-summary.json")  # writable by nobody, root included
     assert rig.main(["run", "--periods", "5", "--summary", str(target)]) == 2
     assert f"--summary {target}: cannot write in /proc" in one_line(capsys)
@@ -41,21 +45,25 @@ def test_summary_where_nothing_can_be_written_is_refused(tmp_path: Path, capsys)
 
 
 @pytest.mark.parametrize("value", ["nan", "inf", "-1"])
-def test_start_offset_must_be_finite_and_not_negative(value: str, capsys) -> None:  # noqa: ANN001
+def test_start_offset_must_be_finite_and_not_negative(
+    value: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     with pytest.raises(SystemExit) as e:
         rig.main(["play", "bags/x", "--start-offset", value])
     assert e.value.code == 2
     assert "--start-offset" in capsys.readouterr().err
 
 
-def test_an_over_long_path_is_one_line(capsys) -> None:  # noqa: ANN001
+def test_an_over_long_path_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
     path = "/" + "a" * 300
     assert rig.main(["play", path]) == 1
     line = one_line(capsys)
     assert "File name too long" in line and "aaaa" in line
 
 
-def test_an_unreadable_bag_directory_is_one_line(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_an_unreadable_bag_directory_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     if os.geteuid() == 0:
         pytest.skip("root reads every directory")
     d = tmp_path / "bag"
@@ -67,7 +75,7 @@ def test_an_unreadable_bag_directory_is_one_line(tmp_path: Path, capsys) -> None
         d.chmod(0o755)
 
 
-def test_bench_core_checks_its_periods(capsys) -> None:  # noqa: ANN001
+def test_bench_core_checks_its_periods(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as e:
         rig.main(["bench", "core", "--periods", "-5"])
     assert e.value.code == 2

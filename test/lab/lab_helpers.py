@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from huygens_ros.lab import crossings_import
 from huygens_ros.lab.synthetic import twin_crossings
 
@@ -32,7 +34,9 @@ def run_import(*args: str | Path) -> tuple[int, str, str]:
     return r.returncode, r.stdout, r.stderr
 
 
-def import_in_process(capsys, *args: str | Path) -> tuple[int, str, str]:  # noqa: ANN001
+def import_in_process(
+    capsys: pytest.CaptureFixture[str], *args: str | Path
+) -> tuple[int, str, str]:
     code = crossings_import.main([str(a) for a in args])
     out = capsys.readouterr()
     return code, out.out, out.err

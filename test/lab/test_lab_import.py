@@ -27,8 +27,9 @@ def original_crossings() -> list[tuple[str, int]]:
     return bag_crossings(LOCKED_BAG)
 
 
-def test_round_trip_through_csv_gives_the_same_crossings_and_analysis(tmp_path: Path,
-                                                                      capsys) -> None:  # noqa: ANN001
+def test_round_trip_through_csv_gives_the_same_crossings_and_analysis(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     stamps = twin_stamps()
     log = tmp_path / "run.csv"
     log.write_text(synthetic.csv_text({k: [s / 1e9 for s in v] for k, v in stamps.items()},
@@ -75,8 +76,9 @@ def test_one_file_per_clock_round_trip(tmp_path: Path) -> None:
     assert sorted(bag_crossings(tmp_path / "bag")) == sorted(original_crossings())
 
 
-def test_a_dirty_log_is_cleaned_and_its_repairs_are_in_the_metadata(tmp_path: Path,
-                                                                    capsys) -> None:  # noqa: ANN001
+def test_a_dirty_log_is_cleaned_and_its_repairs_are_in_the_metadata(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     d = synthetic.damage(twin_times(), seed=5)
     log = tmp_path / "dirty.csv"
     log.write_text(synthetic.csv_text(d.times))
@@ -103,7 +105,7 @@ def test_a_dirty_log_is_cleaned_and_its_repairs_are_in_the_metadata(tmp_path: Pa
         assert summary["clocks"][f"clock_{k}"]["spurious"] == 0
 
 
-def test_report_takes_an_imported_bag(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_report_takes_an_imported_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     d = synthetic.damage(twin_times(), seed=2)
     log = tmp_path / "dirty.csv"
     log.write_text(synthetic.csv_text(d.times))
@@ -117,7 +119,9 @@ def test_report_takes_an_imported_bag(tmp_path: Path, capsys) -> None:  # noqa: 
     assert '"delays": 1500' in out
 
 
-def test_an_out_that_exists_and_is_not_empty_is_refused(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_an_out_that_exists_and_is_not_empty_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     log = tmp_path / "run.csv"
     log.write_text(synthetic.csv_text(twin_times()))
     out = tmp_path / "bag"
@@ -137,18 +141,22 @@ def test_an_out_that_exists_and_is_not_empty_is_refused(tmp_path: Path, capsys) 
 
 
 @pytest.mark.parametrize("when", [KeyboardInterrupt, OSError])
-def test_an_interrupted_import_leaves_nothing(tmp_path: Path, capsys, monkeypatch,  # noqa: ANN001
-                                             when: type[BaseException]) -> None:
+def test_an_interrupted_import_leaves_nothing(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    when: type[BaseException],
+) -> None:
     log = tmp_path / "run.csv"
     log.write_text(synthetic.csv_text(twin_times()))
     write = BagWriter.write
     calls = {"n": 0}
 
-    def failing(self, *args, **kwargs) -> None:  # noqa: ANN001, ANN002, ANN003
+    def failing(self: BagWriter, topic: str, log_time_ns: int, data: bytes) -> None:
         calls["n"] += 1
         if calls["n"] == 2500:
             raise when(28, "No space left on device")
-        write(self, *args, **kwargs)
+        write(self, topic, log_time_ns, data)
 
     monkeypatch.setattr(BagWriter, "write", failing)
     code, _, err = import_in_process(capsys, log, "--out", tmp_path / "out" / "bag")
@@ -172,7 +180,9 @@ def test_the_example_recording_is_what_its_header_says(tmp_path: Path) -> None:
     assert summary["pairs"]["clock_2"]["delays"] == 1500
 
 
-def test_three_clocks_each_paired_with_clock_1(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_three_clocks_each_paired_with_clock_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     times = {k: [0.1 * k + i * (1.4 + 1e-4 * k) + 1e-3 * ((i * 37 + k) % 7 - 3) / 3
                  for i in range(200)] for k in (1, 2, 3)}
     log = tmp_path / "three.csv"

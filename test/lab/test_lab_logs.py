@@ -150,7 +150,9 @@ def bad_cases(tmp_path: Path) -> dict[str, tuple[list[Path], str]]:
     "one clock", "clock numbers skip", "too few crossings", "same file twice",
     "mixed formats", "no steady period",
 ])
-def test_a_bad_file_gives_one_line_and_no_bag(tmp_path: Path, capsys, case: str) -> None:  # noqa: ANN001
+def test_a_bad_file_gives_one_line_and_no_bag(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str
+) -> None:
     files, words = bad_cases(tmp_path)[case]
     out = tmp_path / "out" / "bag"
     before = sorted(p.name for p in tmp_path.iterdir())
@@ -172,7 +174,7 @@ def test_a_fifo_never_blocks_the_command(tmp_path: Path) -> None:
     assert code == 1 and "is not a regular file" in err and len(err.splitlines()) == 1
 
 
-def test_bad_arguments_exit_2(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_bad_arguments_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     f = csv(tmp_path / "a.csv", good_lines())
     assert import_in_process(capsys, f)[0] == 2  # no --out
     assert import_in_process(capsys, f, "--out", tmp_path / "b", "--max-gap", "0")[0] == 2

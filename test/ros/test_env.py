@@ -122,6 +122,7 @@ def test_a_lease_holds_whatever_tmpdir_says(tmp_path: Path) -> None:
     env = {**os.environ, "TMPDIR": str(tmp_path)}
     holder = subprocess.Popen([sys.executable, "-c", _HOLD, str(d)], env=env, text=True,
                               stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    assert holder.stdout is not None and holder.stdin is not None
     try:
         assert holder.stdout.readline().strip() == "held"
         with pytest.raises(DomainInUse, match="another huygens_ros run"):

@@ -14,6 +14,7 @@ from huygens_ros.ros.peers import (
     SUSPECT,
     Identity,
     PeerWatch,
+    Verdict,
     host_key,
     own_identity,
     process_state,
@@ -22,15 +23,14 @@ from huygens_ros.ros.peers import (
 NAMES = ["clock_1", "clock_2", "clock_3"]
 
 
-def watch(states: dict[int, str], **kw: object) -> PeerWatch:
-    w = PeerWatch(NAMES, me=0, loss_timeout=10.0, lease=1.0, host="here",
-                  probe=lambda ident: states[ident.pid], **kw)  # type: ignore[arg-type]
-    return w
+def watch(states: dict[int, str]) -> PeerWatch:
+    return PeerWatch(NAMES, me=0, loss_timeout=10.0, lease=1.0, host="here",
+                     probe=lambda ident: states[ident.pid])
 
 
-def checks(w: PeerWatch, t0: float, t1: float) -> list:
+def checks(w: PeerWatch, t0: float, t1: float) -> list[Verdict]:
     """Verdicts of a watcher that checks every 0.1 s from t0 to t1, as a node's loop does."""
-    out = []
+    out: list[Verdict] = []
     for i in range(round((t1 - t0) / 0.1) + 1):
         out += w.check(t0 + 0.1 * i)
     return out
@@ -43,7 +43,8 @@ def test_a_lapse_alone_never_loses_a_live_local_peer() -> None:
     assert w.state[1] == SUSPECT
     said = [v.kind for v in checks(w, 0.0, 60.0)]
     assert set(said) == {"waiting"} and len(said) == 7  # at once, then every 10 s to 60
-    assert w.alive(1, 61.0, "liveliness").kind == "resumed"  # type: ignore[union-attr]
+    back = w.alive(1, 61.0, "liveliness")
+    assert back is not None and back.kind == "resumed"
     assert w.state[1] == ALIVE and not w.revived
 
 

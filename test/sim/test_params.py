@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 
 from huygens_ros.errors import ParameterError
@@ -35,7 +38,8 @@ from huygens_ros.sim.wall import Wall
         ("stop_mode", "drop", "hold"),
     ],
 )
-def test_bad_clock_parameter_names_itself_and_its_range(field, value, valid) -> None:
+def test_bad_clock_parameter_names_itself_and_its_range(field: str, value: Any,
+                                                        valid: str) -> None:
     with pytest.raises(ParameterError) as err:
         ClockParams(**{field: value})
     assert err.value.name == field
@@ -54,7 +58,8 @@ def test_bad_clock_parameter_names_itself_and_its_range(field, value, valid) -> 
         ([[1e-3, 1e-3], [1e-3, 0.0]], "alpha", "diagonal"),
     ],
 )
-def test_bad_wall_names_itself_and_its_range(alpha, name, valid) -> None:
+def test_bad_wall_names_itself_and_its_range(alpha: npt.ArrayLike, name: str,
+                                             valid: str) -> None:
     with pytest.raises(ParameterError) as err:
         WallParams(alpha=alpha)
     assert err.value.name == name
@@ -62,7 +67,7 @@ def test_bad_wall_names_itself_and_its_range(alpha, name, valid) -> None:
 
 
 @pytest.mark.parametrize("make", [WallParams.uniform, WallParams.chain])
-def test_fewer_than_two_clocks_is_refused(make) -> None:
+def test_fewer_than_two_clocks_is_refused(make: Callable[[int, float], WallParams]) -> None:
     with pytest.raises(ParameterError, match="clocks.*>= 2"):
         make(1, 7e-4)
 
