@@ -12,9 +12,13 @@ from __future__ import annotations
 import importlib
 import math
 import time
+from enum import IntEnum
+from typing import Any
 
 from rclpy.duration import Duration
+from rclpy.executors import Executor
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -29,7 +33,7 @@ from huygens_ros.nodes.common import flush_publishers, param, require, run_node,
 from huygens_ros.ros import topics
 from huygens_ros.sim.pendulum import INF
 
-_POLICIES = {
+_POLICIES: dict[str, tuple[type[IntEnum], dict[str, str]]] = {
     "history": (HistoryPolicy, {"keep_last": "KEEP_LAST", "keep_all": "KEEP_ALL"}),
     "reliability": (ReliabilityPolicy, {"reliable": "RELIABLE", "best_effort": "BEST_EFFORT"}),
     "durability": (DurabilityPolicy, {"volatile": "VOLATILE",
@@ -39,28 +43,42 @@ _POLICIES = {
 }
 
 
-def qos_of(recorded: list[dict]) -> QoSProfile:
+def qos_of(recorded: list[dict[str, Any]]) -> QoSProfile:
     """The recorded offered QoS (rosbag2 metadata form) as a publisher profile."""
     if not recorded:
         return topics.data_qos()
     r = recorded[0]
-    kw: dict[str, object] = {"depth": max(1, int(r.get("depth", 0)) or topics.DEPTH)}
-    for key, (enum, names) in _POLICIES.items():
-        value = r.get(key)
-        if isinstance(value, str) and value in names:
-            kw[key] = getattr(enum, names[value])
-        elif isinstance(value, int):
-            kw[key] = enum(value)
     lease = r.get("liveliness_lease_duration")
+    duration = None
     if isinstance(lease, dict) and lease.get("sec", 0) < 2**31:
-        kw["liveliness_lease_duration"] = Duration(seconds=lease["sec"],
-                                                   nanoseconds=lease.get("nsec", 0))
-    return QoSProfile(**kw)  # type: ignore[arg-type]
+        duration = Duration(seconds=lease["sec"], nanoseconds=lease.get("nsec", 0))
+    # A policy not recorded (None) is the profile's default.
+    return QoSProfile(
+        depth=max(1, int(r.get("depth", 0)) or topics.DEPTH),
+        history=_policy(r, "history"),
+        reliability=_policy(r, "reliability"),
+        durability=_policy(r, "durability"),
+        liveliness=_policy(r, "liveliness"),
+        liveliness_lease_duration=duration,
+    )
+
+
+def _policy(recorded: dict[str, Any], key: str) -> IntEnum | None:
+    """One recorded policy, by its rosbag2 name or its number; None if not recorded."""
+    enum, names = _POLICIES[key]
+    value = recorded.get(key)
+    if isinstance(value, str) and value in names:
+        member: IntEnum = enum[names[value]]
+        return member
+    if isinstance(value, int):
+        return enum(value)
+    return None
 
 
 def msg_class(msgtype: str) -> type:
     pkg, _, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+    cls: type = getattr(importlib.import_module(f"{pkg}.msg"), name)
+    return cls
 
 
 class PlayerNode(Node):
@@ -86,7 +104,7 @@ class PlayerNode(Node):
             names = [t for t in names if not t.startswith("/analyzer/")]
         self.names = names
         self.start_ns = (self.bag.start_ns or 0) + int(offset * 1e9)
-        self.pubs = {
+        self.pubs: dict[str, Publisher[Any]] = {
             t: self.create_publisher(msg_class(self.bag.topics[t].msgtype), t,
                                      qos_of(self.bag.topics[t].qos))
             for t in names
@@ -104,7 +122,7 @@ class PlayerNode(Node):
             p.get_subscription_count() > 0 for p in self.pubs.values())
 
 
-def loop(node: PlayerNode, executor) -> int:  # noqa: ANN001
+def loop(node: PlayerNode, executor: Executor) -> int:
     deadline = time.monotonic() + node.startup_timeout
     while not node.ready():
         spin(executor, node, 0.01)

@@ -17,9 +17,14 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from huygens_ros.cli import args as cli_args
 from huygens_ros.ros.env import DomainLease, ros_defaults
+
+if TYPE_CHECKING:
+    from rclpy.context import Context
+    from rclpy.executors import Executor
 
 PING, PONG = "/bench/ping", "/bench/pong"
 
@@ -56,7 +61,7 @@ def round_trip(n: int, env: dict[str, str]) -> float:
     rclpy.init(context=ctx, domain_id=int(env["ROS_DOMAIN_ID"]))
     try:
         node = rclpy.create_node("ping", context=ctx)
-        got = []
+        got: list[float] = []
         pub = node.create_publisher(Float64, PING, topics.data_qos())
         node.create_subscription(Float64, PONG, lambda m: got.append(m.data), topics.data_qos())
         ex = make_executor_for(ctx)
@@ -84,15 +89,15 @@ def round_trip(n: int, env: dict[str, str]) -> float:
         rclpy.try_shutdown(context=ctx)
 
 
-def make_executor_for(ctx):  # noqa: ANN001, ANN201
+def make_executor_for(ctx: Context) -> Executor:
     try:
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor(context=ctx)
-    except Exception:  # noqa: BLE001
+        # Its defining module: rclpy.experimental re-exports it without declaring so.
+        from rclpy.experimental.events_executor import EventsExecutor
+    except ImportError:  # an older rclpy: no events executor
         from rclpy.executors import SingleThreadedExecutor
 
         return SingleThreadedExecutor(context=ctx)
+    return EventsExecutor(context=ctx)
 
 
 def graph(periods: int, *, record: bool, config: str | None) -> dict[str, float]:
@@ -123,7 +128,7 @@ def graph(periods: int, *, record: bool, config: str | None) -> dict[str, float]
     return result
 
 
-def playback(tmp: Path, live: dict) -> dict[str, float]:
+def playback(tmp: Path, live: dict[str, Any]) -> dict[str, float]:
     """`play BAG --analyze` of the bag just recorded, as fast as possible, whole command."""
     cmd = [str(Path(sys.executable).parent / "huygens-rig"), "play", str(tmp / "bag"),
            "--analyze", "--summary", str(tmp / "p.json")]

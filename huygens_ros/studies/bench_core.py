@@ -18,6 +18,7 @@ import math
 import os
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -46,17 +47,22 @@ def best_of(repeat: int, fn: Callable[[], object]) -> float:
     return best
 
 
-class _LoopTimer:
-    """Stands in for the kernel library and clocks its hk_run calls alone."""
+class _LoopTimer(ctypes.CDLL):
+    """Stands in for the kernel library (the same handle) and clocks its hk_run calls alone."""
 
     def __init__(self, lib: ctypes.CDLL) -> None:
         self.lib, self.seconds = lib, 0.0
+        super().__init__(lib._name, handle=lib._handle)
 
     def hk_run(self, *args: object) -> int:
         t0 = time.perf_counter()
-        rc = self.lib.hk_run(*args)
+        rc = int(self.lib.hk_run(*args))
         self.seconds += time.perf_counter() - t0
         return rc
+
+    def __getattr__(self, name: str) -> Any:
+        # The library's other functions as fast configured them (argtypes, restype).
+        return getattr(self.lib, name)
 
 
 def _timed_run(clocks: list[ClockParams], wp: WallParams, periods: int) -> tuple[float, float]:
@@ -64,7 +70,7 @@ def _timed_run(clocks: list[ClockParams], wp: WallParams, periods: int) -> tuple
     lib = fast._LIB
     assert lib is not None
     timer = _LoopTimer(lib)
-    fast._LIB = timer  # type: ignore[assignment]
+    fast._LIB = timer
     try:
         t0 = time.perf_counter()
         fast.simulate(clocks, wp, periods=periods)

@@ -77,17 +77,17 @@ def core_impacts(periods: int, seed: int) -> dict[str, list[int]]:
     from huygens_ros.sim.fast import simulate
     from huygens_ros.sim.params import ClockParams, WallParams
 
-    common = {"mu": PAIR["mu"], "h": PAIR["h"], "noise": PAIR["noise"]}
-    clocks = [ClockParams(omega=4.48799 + EPS, **common),
-              ClockParams(omega=4.48799 - EPS, initial_phase=T0, **common)]
+    mu, h, noise = PAIR["mu"], PAIR["h"], PAIR["noise"]
+    clocks = [ClockParams(omega=4.48799 + EPS, mu=mu, h=h, noise=noise),
+              ClockParams(omega=4.48799 - EPS, initial_phase=T0, mu=mu, h=h, noise=noise)]
     run = simulate(clocks, WallParams.uniform(2, PAIR["alpha"]), periods=periods, seed=seed)
     return {f"clock_{k + 1}": [s for s, i in run.impacts if i == k] for k in range(2)}
 
 
-def tagged(tag: str) -> dict[str, int]:
+def tagged(tag: str) -> dict[int, str]:
     """pid -> node name (or 'launcher') of every live process carrying `tag`."""
     needle = f"{TAG}={tag}".encode()
-    out = {}
+    out: dict[int, str] = {}
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
             continue

@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import IO, Any
 
 import pytest
 import yaml
@@ -48,15 +49,21 @@ def wait_for(cond: Callable[[], bool], timeout: float, what: str, poll: float = 
 class Rig:
     """One `huygens-rig` process and everything it printed."""
 
-    proc: subprocess.Popen
+    proc: subprocess.Popen[str]
     lines: list[str] = field(default_factory=list)
     domain: int | None = None
 
-    def _pump(self, stream) -> None:  # noqa: ANN001
+    def _pump(self, stream: IO[str]) -> None:
         for line in iter(stream.readline, ""):
             self.lines.append(line.rstrip("\n"))
             if self.domain is None and (m := DOMAIN_LINE.search(line)):
                 self.domain = int(m.group(1))
+
+    def announced_domain(self, timeout: float = 20) -> int:
+        """The ROS_DOMAIN_ID the rig prints first, waited for."""
+        wait_for(lambda: self.domain is not None, timeout, "the rig to announce its domain")
+        assert self.domain is not None
+        return self.domain
 
     @property
     def text(self) -> str:
@@ -73,7 +80,7 @@ class Rig:
 
     def children(self) -> dict[str, int]:
         """node name -> pid of the rig's node processes."""
-        pids = {}
+        pids: dict[str, int] = {}
         for d in Path("/proc").iterdir():
             if not d.name.isdigit():
                 continue
@@ -107,8 +114,12 @@ def start_rig(*args: str) -> Rig:
     return rig
 
 
+# What the `rigs` fixture gives a test: start_rig's signature, the rig reaped afterwards.
+StartRig = Callable[..., Rig]
+
+
 @pytest.fixture
-def rigs() -> Iterator[Callable[..., Rig]]:
+def rigs() -> Iterator[StartRig]:
     """Start rigs; whatever a test leaves running is interrupted and reaped."""
     started: list[Rig] = []
 
@@ -127,7 +138,7 @@ def rigs() -> Iterator[Callable[..., Rig]]:
                 r.proc.kill()
 
 
-def write_config(path: Path, shared: dict, **nodes: dict) -> Path:
+def write_config(path: Path, shared: dict[str, Any], **nodes: dict[str, Any]) -> Path:
     doc = {"/**": {"ros__parameters": shared}}
     doc.update({n: {"ros__parameters": v} for n, v in nodes.items()})
     path.write_text(yaml.safe_dump(doc))
@@ -139,7 +150,7 @@ T0 = 0.8 * 3.141592653589793
 
 
 def pair_config(path: Path, eps: float, *, noise: float = 0.0, seed: int = 1,
-                timing: float = 0.0, clock_2: dict | None = None) -> Path:
+                timing: float = 0.0, clock_2: dict[str, Any] | None = None) -> Path:
     return write_config(
         path, {**PAIR, "noise": noise, "seed": seed},
         clock_1={"omega": 4.48799 + eps},
@@ -175,11 +186,11 @@ class Observer:
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
-    def listen(self, topic: str, msg_type: type) -> list:
+    def listen(self, topic: str, msg_type: type) -> list[Any]:
         """Also record `topic`'s `data` values (volatile: from when it matched on)."""
         from huygens_ros.ros import topics
 
-        got: list = []
+        got: list[Any] = []
         self.node.create_subscription(msg_type, topic, lambda m: got.append(m.data),
                                       topics.data_qos())
         return got

@@ -13,8 +13,12 @@ from __future__ import annotations
 import json
 import os
 import sys
+from typing import TYPE_CHECKING, Any
 
 from huygens_ros.ros.env import DomainLease, ros_defaults
+
+if TYPE_CHECKING:  # rclpy is imported once the domain is set
+    from rclpy.context import Context
 
 
 def encode(value: object) -> object:
@@ -25,7 +29,7 @@ def encode(value: object) -> object:
     return value
 
 
-def read(context, path: str, fqn: str) -> dict:  # noqa: ANN001
+def read(context: Context, path: str, fqn: str) -> dict[str, Any]:
     from rclpy.node import Node
 
     namespace, _, name = fqn.rpartition("/")

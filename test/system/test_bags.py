@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import pytest
 from conftest import BIN, env, pair_config, wait_for
@@ -18,13 +19,13 @@ from huygens_ros.sim.lockstep import DONE
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def rig(*args: str, timeout: float = 180) -> subprocess.CompletedProcess:
+def rig(*args: str, timeout: float = 180) -> subprocess.CompletedProcess[str]:
     return subprocess.run([str(BIN / "huygens-rig"), *args], capture_output=True, text=True,
                           env=env(), timeout=timeout, cwd=ROOT)
 
 
 @pytest.fixture(scope="module")
-def recorded(tmp_path_factory) -> Path:
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """One recorded run with noise, jitter and a clock stopped, shared by the tests here."""
     d = tmp_path_factory.mktemp("rec")
     cfg = pair_config(d / "c.yaml", 1.5e-4, noise=0.093, seed=3, timing=1e-3,
@@ -77,17 +78,22 @@ def test_both_readers_agree_on_every_message(recorded: Path) -> None:
         profile = r.get_header().profile
         raw_mcap = [(ch.topic, m.log_time, m.data) for _, ch, m in r.iter_messages(
             log_time_order=True)]
-        schemas = {s.encoding for s in r.get_summary().schemas.values()}
-        encodings = {c.message_encoding for c in r.get_summary().channels.values()}
+        summary = r.get_summary()
+    assert summary is not None
+    schemas = {s.encoding for s in summary.schemas.values()}
+    encodings = {c.message_encoding for c in summary.channels.values()}
     assert profile == "ros2" and schemas == {"ros2msg"} and encodings == {"cdr"}
-    key = lambda x: (x[1], x[0], x[2])  # noqa: E731  (ties in log time: any stable order)
+
+    def key(x: tuple[str, int, bytes]) -> tuple[int, str, bytes]:
+        return x[1], x[0], x[2]  # ties in log time: any stable order
+
     assert sorted(ours, key=key) == sorted(theirs, key=key) == sorted(raw_mcap, key=key)
     assert len(ours) > 5000
     # rosbags decodes our CDR to the same values rclpy does.
     with AnyReader([bag_dir]) as reader:
         conns = [c for c in reader.connections if c.topic == topics.IMPACTS]
         for c, _ts, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, c.msgtype)
+            msg: Any = reader.deserialize(raw, c.msgtype)  # a std_msgs/Header
             assert (msg.frame_id, msg.stamp.sec * 10**9 + msg.stamp.nanosec) == \
                 convert.parse_header_cdr(raw)
             break
@@ -175,7 +181,7 @@ def test_killed_recorder_leaves_a_repairable_bag(tmp_path: Path) -> None:
     from test_rig import core_impacts
 
     want = core_impacts(1.5e-4, len(stamps))
-    got = {"clock_1": [], "clock_2": []}
+    got: dict[str, list[int]] = {"clock_1": [], "clock_2": []}
     for *_, raw in bag.messages([topics.IMPACTS]):
         name, s = convert.parse_header_cdr(raw)
         got[name].append(s)
@@ -193,7 +199,7 @@ def test_shipped_example_bag_is_remade_exactly(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr[-2000:]
     keep = sorted(topics.deterministic_topics(["clock_1", "clock_2"]))
 
-    def decoded(path: Path) -> dict[str, list]:
+    def decoded(path: Path) -> dict[str, list[tuple[int, Any]]]:
         # Values, not bytes: rclpy leaves CDR alignment padding uninitialised.  Topic by
         # topic: messages of different topics at one log time may come in either order.
         bag = open_bag(path)

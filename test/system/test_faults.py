@@ -7,14 +7,15 @@ import os
 import signal
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 
-from conftest import BIN, Observer, env, pair_config, wait_for, write_config
+from conftest import BIN, Observer, StartRig, env, pair_config, wait_for, write_config
 
 from huygens_ros.bag.reader import open_bag
 
 
-def test_stopped_clock_lets_the_other_run_on(rigs, tmp_path: Path) -> None:
+def test_stopped_clock_lets_the_other_run_on(rigs: StartRig, tmp_path: Path) -> None:
     cfg = pair_config(tmp_path / "c.yaml", 1.5e-4,
                       clock_2={"stop_at_period": 300, "stop_mode": "hold"})
     rig = rigs("run", "--config", str(cfg), "--periods", "900",
@@ -31,14 +32,13 @@ def test_stopped_clock_lets_the_other_run_on(rigs, tmp_path: Path) -> None:
     assert counts == {"clock_1": 900, "clock_2": 300}
 
 
-def test_killed_clock_ends_the_run_naming_it(rigs, tmp_path: Path) -> None:
+def test_killed_clock_ends_the_run_naming_it(rigs: StartRig, tmp_path: Path) -> None:
     """The launcher ends a run whose node died (the survivors would otherwise run on free
     and the summary would mix two experiments); what was measured is still reported."""
     cfg = pair_config(tmp_path / "c.yaml", 1.5e-4)
     rig = rigs("run", "--config", str(cfg), "--periods", "0", "--rate", "40",
                "--summary", str(tmp_path / "s.json"))
-    wait_for(lambda: rig.domain is not None, 20, "the rig to announce its domain")
-    obs = Observer(rig.domain)
+    obs = Observer(rig.announced_domain())
     try:
         wait_for(lambda: obs.count("clock_2") >= 20, 60, "clock_2 knocking")
         pids = rig.children()
@@ -99,7 +99,14 @@ def test_node_rejects_bad_parameter_on_its_own(tmp_path: Path) -> None:
         assert name in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
-def test_ctrl_c_finalises_the_bag_and_leaves_nothing_behind(rigs, tmp_path: Path) -> None:
+def _gone(pid: int) -> Callable[[], bool]:
+    """The condition that process `pid` has gone."""
+    return lambda: not Path(f"/proc/{pid}").exists()
+
+
+def test_ctrl_c_finalises_the_bag_and_leaves_nothing_behind(
+    rigs: StartRig, tmp_path: Path
+) -> None:
     cfg = pair_config(tmp_path / "c.yaml", 1.5e-4)
     rig = rigs("run", "--config", str(cfg), "--periods", "0", "--record", str(tmp_path / "bag"))
     wait_for(lambda: rig.domain is not None, 20, "the rig to announce its domain")
@@ -109,6 +116,6 @@ def test_ctrl_c_finalises_the_bag_and_leaves_nothing_behind(rigs, tmp_path: Path
     rig.proc.send_signal(signal.SIGINT)
     assert rig.wait(60) == 130
     for pid in pids.values():
-        wait_for(lambda p=pid: not Path(f"/proc/{p}").exists(), 10, f"process {pid} to go")
+        wait_for(_gone(pid), 10, f"process {pid} to go")
     bag = open_bag(tmp_path / "bag")  # finalised: opens without repair
     assert bag.topics["/wall/impacts"].count > 100

@@ -9,9 +9,10 @@ import signal
 import subprocess
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
-from conftest import BIN, env, pair_config, wait_for
+from conftest import BIN, Rig, StartRig, env, pair_config, wait_for
 
 from huygens_ros.bag.reader import open_bag
 
@@ -20,7 +21,7 @@ BAG = REPO / "bags" / "fig4_eps1.5e-4"
 NODES = {"clock_1", "clock_2", "photogate", "analyzer"}
 
 
-def rig_run(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
+def rig_run(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
     """`huygens-rig ARGS` to its end; one that overruns is interrupted (so its nodes stop)."""
     proc = subprocess.Popen([str(BIN / "huygens-rig"), *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env(),
@@ -51,7 +52,7 @@ def catches(pid: int, sig: int) -> bool:
     return bool(mask >> (sig - 1) & 1)
 
 
-def running(rig, tmp_path: Path) -> dict[str, int]:  # noqa: ANN001
+def running(rig: Rig, tmp_path: Path) -> dict[str, int]:
     """Wait until the rig's nodes all run and the analyzer reports progress."""
     wait_for(lambda: set(rig.children()) == NODES, 60, "every node to start")
     wait_for(lambda: any(ln.startswith("[INFO]") and "[analyzer]: period" in ln
@@ -59,7 +60,7 @@ def running(rig, tmp_path: Path) -> dict[str, int]:  # noqa: ANN001
     return rig.children()
 
 
-def test_nodes_end_with_a_sigkilled_launcher(rigs, tmp_path: Path) -> None:
+def test_nodes_end_with_a_sigkilled_launcher(rigs: StartRig, tmp_path: Path) -> None:
     cfg = pair_config(tmp_path / "c.yaml", 1.5e-4)
     rig = rigs("run", "--config", str(cfg), "--periods", "0", "--rate", "50",
                "--record", str(tmp_path / "bag"))
@@ -77,7 +78,7 @@ def test_nodes_end_with_a_sigkilled_launcher(rigs, tmp_path: Path) -> None:
     assert summary["complete"] is False
 
 
-def test_sighup_stops_every_node_in_order(rigs, tmp_path: Path) -> None:
+def test_sighup_stops_every_node_in_order(rigs: StartRig, tmp_path: Path) -> None:
     cfg = pair_config(tmp_path / "c.yaml", 1.5e-4)
     rig = rigs("run", "--config", str(cfg), "--periods", "0", "--rate", "50",
                "--record", str(tmp_path / "bag"))
@@ -102,7 +103,9 @@ def test_sighup_stops_every_node_in_order(rigs, tmp_path: Path) -> None:
 @pytest.mark.parametrize("sig, how", [(signal.SIGKILL, "node failed: photogate (signal 9)"),
                                       (signal.SIGTERM, "node ended while the run goes on: "
                                                        "photogate (exit code 0)")])
-def test_any_node_ending_mid_run_ends_it(rigs, tmp_path: Path, sig: int, how: str) -> None:
+def test_any_node_ending_mid_run_ends_it(
+    rigs: StartRig, tmp_path: Path, sig: int, how: str
+) -> None:
     cfg = pair_config(tmp_path / "c.yaml", 1.5e-4)
     rig = rigs("run", "--config", str(cfg), "--periods", "0", "--rate", "50")
     pids = running(rig, tmp_path)
@@ -116,7 +119,7 @@ def test_any_node_ending_mid_run_ends_it(rigs, tmp_path: Path, sig: int, how: st
     assert not any(alive(p) for p in pids.values())
 
 
-def test_ctrl_c_while_nodes_start_is_quiet(rigs, tmp_path: Path) -> None:
+def test_ctrl_c_while_nodes_start_is_quiet(rigs: StartRig, tmp_path: Path) -> None:
     cfg = pair_config(tmp_path / "c.yaml", 1.5e-4)
     rig = rigs("run", "--config", str(cfg), "--periods", "0")
     # Each node's interpreter handles SIGINT (its imports, about a second, are under way).
@@ -140,7 +143,7 @@ def test_ctrl_c_while_nodes_start_is_quiet(rigs, tmp_path: Path) -> None:
     ("clock_2", {"mu": 0.05}, "mu'"),
 ])
 def test_bad_values_are_refused_before_anything_starts(tmp_path: Path, option: str,
-                                                       value: dict, name: str) -> None:
+                                                       value: dict[str, Any], name: str) -> None:
     from conftest import write_config
 
     cfg = write_config(tmp_path / "c.yaml", {}, **{option: value}) if option != "/**" \
@@ -164,7 +167,7 @@ def test_bad_options_are_refused_before_anything_starts(args: list[str], says: s
     assert "Traceback" not in r.stderr
 
 
-def _play(tmp_path: Path, *args: str) -> tuple[subprocess.CompletedProcess, dict]:
+def _play(tmp_path: Path, *args: str) -> tuple[subprocess.CompletedProcess[str], dict[str, Any]]:
     summary = tmp_path / "s.json"
     r = rig_run("play", str(BAG), "--analyze", "--summary", str(summary), *args, timeout=90)
     return r, json.loads(summary.read_text()) if summary.exists() else {}

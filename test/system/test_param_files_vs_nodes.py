@@ -10,9 +10,10 @@ import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
-from conftest import env
+from conftest import StartRig, env
 
 from huygens_ros.errors import ConfigError
 from huygens_ros.ros import config, param_file
@@ -21,6 +22,10 @@ READER = Path(__file__).with_name("rcl_reader.py")
 ROOT = ("/clock_1",)
 # Declared by every rclpy node whatever the file says.
 ALWAYS = {"use_sim_time", "start_type_description_service"}
+# What rcl_reader says of one node ({"params": {name: [type, value]}} or {"error": why}),
+# and of every file: file -> node -> that.
+Reply = dict[str, Any]
+Replies = dict[str, dict[str, Reply]]
 
 
 @dataclass(frozen=True)
@@ -132,7 +137,7 @@ CASES = [
 ]
 
 
-def typed(value: object) -> list:
+def typed(value: object) -> list[Any]:
     """[ROS type, value] as rcl_reader prints it."""
     if isinstance(value, list):
         return [param_file.kind(value[0]).upper() + "_ARRAY", [typed(v)[1] for v in value]]
@@ -140,17 +145,17 @@ def typed(value: object) -> list:
     return [name, repr(value) if isinstance(value, float) else value]
 
 
-def launcher(text: str, fqn: str) -> dict[str, list]:
+def launcher(text: str, fqn: str) -> dict[str, list[Any]]:
     sections = param_file.parse(text.encode(), "case.yaml")
     return {k: typed(v) for k, v in param_file.for_node(sections, fqn).items()}
 
 
-def node_view(got: dict, expected: dict) -> dict:
+def node_view(got: Reply, expected: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in got["params"].items() if k in expected or k not in ALWAYS}
 
 
 @pytest.fixture(scope="module")
-def nodes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
+def nodes(tmp_path_factory: pytest.TempPathFactory) -> Replies:
     """What real nodes received, per file and node: one reader process for the table."""
     root = tmp_path_factory.mktemp("param_files")
     files = {"scalars": (scalars_file(), ROOT)} | {c.id: (c.text, c.nodes) for c in CASES}
@@ -172,21 +177,21 @@ def nodes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
 
 
 @pytest.mark.parametrize("index", range(len(SCALARS)), ids=[repr(s) for s in SCALARS])
-def test_a_value_has_the_type_and_value_a_node_gives_it(nodes: dict, index: int) -> None:
+def test_a_value_has_the_type_and_value_a_node_gives_it(nodes: Replies, index: int) -> None:
     got = nodes["scalars"]["/clock_1"]
     assert "params" in got, got
     mine = launcher(scalars_file(), "/clock_1")
     assert mine[f"x{index}"] == got["params"][f"x{index}"], SCALARS[index]
 
 
-def test_the_table_covers_every_kind(nodes: dict) -> None:
+def test_the_table_covers_every_kind(nodes: Replies) -> None:
     kinds = {v[0] for v in nodes["scalars"]["/clock_1"]["params"].values()}
     assert {"BOOL", "INTEGER", "DOUBLE", "STRING", "BOOL_ARRAY", "INTEGER_ARRAY",
             "DOUBLE_ARRAY", "STRING_ARRAY"} <= kinds
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
-def test_a_file_reaches_the_nodes_it_reaches_in_rcl(nodes: dict, case: Case) -> None:
+def test_a_file_reaches_the_nodes_it_reaches_in_rcl(nodes: Replies, case: Case) -> None:
     got = nodes[case.id]
     if case.rule == "same":
         for fqn in case.nodes:
@@ -253,7 +258,7 @@ def written() -> dict[str, dict[str, dict[str, object]]]:
 
 
 @pytest.mark.parametrize("name", [*RIG_FILES, "values", "shared-list"])
-def test_written_files_read_back_exactly(nodes: dict, name: str) -> None:
+def test_written_files_read_back_exactly(nodes: Replies, name: str) -> None:
     params = written()[name]
     got = nodes[f"round-trip-{name}"]
     for fqn in got:
@@ -263,7 +268,7 @@ def test_written_files_read_back_exactly(nodes: dict, name: str) -> None:
 
 
 @pytest.mark.parametrize("name", list(RIG_FILES))
-def test_the_rig_gives_each_node_what_rcl_would(tmp_path: Path, nodes: dict,
+def test_the_rig_gives_each_node_what_rcl_would(tmp_path: Path, nodes: Replies,
                                                 name: str) -> None:
     """config.load + node_params against the same file given to real nodes."""
     path = tmp_path / "c.yaml"
@@ -278,7 +283,7 @@ def test_the_rig_gives_each_node_what_rcl_would(tmp_path: Path, nodes: dict,
     assert math.isfinite(config.check_run(cfg, 2)["clock_2"].period)
 
 
-def test_a_run_takes_exponents_and_wildcard_lists(rigs, tmp_path: Path) -> None:
+def test_a_run_takes_exponents_and_wildcard_lists(rigs: StartRig, tmp_path: Path) -> None:
     """The hostile tester's file: refused by the launcher (7e-4 'must be a float'), and with
     that fixed, its shared list written as an alias that every node refused."""
     path = tmp_path / "c.yaml"

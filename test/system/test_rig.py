@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
-from conftest import T0, Observer, pair_config, wait_for
+from conftest import T0, Observer, StartRig, pair_config, wait_for
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64
 
@@ -16,7 +17,7 @@ from huygens_ros.sim.wall import simulate
 
 
 def core_impacts(eps: float, periods: int, *, noise: float = 0.0, seed: int = 1,
-                 clock_2: dict | None = None) -> dict[str, list[int]]:
+                 clock_2: dict[str, Any] | None = None) -> dict[str, list[int]]:
     clocks = [ClockParams(omega=4.48799 + eps, noise=noise),
               ClockParams(omega=4.48799 - eps, initial_phase=T0, noise=noise, **(clock_2 or {}))]
     run = simulate(clocks, WallParams.uniform(2, 7e-4), periods=periods, seed=seed)
@@ -31,15 +32,14 @@ def bag_impacts(bag: Path) -> dict[str, list[int]]:
     return out
 
 
-def test_paper_case_locks_and_matches_the_core(rigs, tmp_path: Path) -> None:
+def test_paper_case_locks_and_matches_the_core(rigs: StartRig, tmp_path: Path) -> None:
     cfg = pair_config(tmp_path / "c.yaml", 1.5e-4)
     periods = 1500
     # Paced (200x real time, ~10 s) so the observer has joined long before the end; the
     # pace changes no number (the graph is in lockstep whatever the timing).
     rig = rigs("run", "--config", str(cfg), "--periods", str(periods), "--rate", "200",
                "--record", str(tmp_path / "bag"), "--summary", str(tmp_path / "s.json"))
-    wait_for(lambda: rig.domain is not None, 20, "the rig to announce its domain")
-    obs = Observer(rig.domain)
+    obs = Observer(rig.announced_domain())
     delays = obs.listen("/analyzer/delay", Float64)
     try:
         # While it runs: both clocks knock, in simulated time order per clock.
@@ -68,7 +68,7 @@ def test_paper_case_locks_and_matches_the_core(rigs, tmp_path: Path) -> None:
     assert abs(pred["measured_minus_predicted"]) < 0.02, pred
 
 
-def test_unlocked_case_slips(rigs, tmp_path: Path) -> None:
+def test_unlocked_case_slips(rigs: StartRig, tmp_path: Path) -> None:
     cfg = pair_config(tmp_path / "c.yaml", 3e-3)
     rig = rigs("run", "--config", str(cfg), "--periods", "2500",
                "--summary", str(tmp_path / "s.json"))
@@ -79,7 +79,7 @@ def test_unlocked_case_slips(rigs, tmp_path: Path) -> None:
     assert pair["last_delay"] - pair["first_delay"] > 1.0
 
 
-def test_two_runs_at_once_are_deterministic_and_isolated(rigs, tmp_path: Path) -> None:
+def test_two_runs_at_once_are_deterministic_and_isolated(rigs: StartRig, tmp_path: Path) -> None:
     """Same seed, noise on, two runs side by side: each hears only itself, and both give
     the core's impacts exactly.  Had they shared a domain, each would have doubled."""
     runs = []
@@ -100,11 +100,10 @@ def test_two_runs_at_once_are_deterministic_and_isolated(rigs, tmp_path: Path) -
     assert core_impacts(1.5e-4, 800, noise=0.093, seed=8) != a
 
 
-def test_sim_time_reaches_use_sim_time_nodes(rigs, tmp_path: Path) -> None:
+def test_sim_time_reaches_use_sim_time_nodes(rigs: StartRig, tmp_path: Path) -> None:
     cfg = pair_config(tmp_path / "c.yaml", 1.5e-4)
     rig = rigs("run", "--config", str(cfg), "--periods", "0", "--rate", "50")
-    wait_for(lambda: rig.domain is not None, 20, "the rig to announce its domain")
-    obs = Observer(rig.domain, use_sim_time=True)
+    obs = Observer(rig.announced_domain(), use_sim_time=True)
     try:
         # At 50x real time a use_sim_time node's clock runs on simulated seconds.
         wait_for(lambda: obs.node.get_clock().now().nanoseconds > 20e9, 30,

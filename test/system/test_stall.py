@@ -9,13 +9,14 @@ import os
 import signal
 import subprocess
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from conftest import BIN, Observer, env, pair_config, wait_for, write_config
+import pytest
+from conftest import BIN, Observer, Rig, StartRig, env, pair_config, wait_for, write_config
 from test_rig import bag_impacts, core_impacts
 
-from huygens_ros.cli.processes import Processes
+from huygens_ros.cli.processes import Node, Processes
 from huygens_ros.cli.rig import parser, plan
 from huygens_ros.ros import config, convert, topics
 from huygens_ros.ros.env import DomainLease, ros_defaults
@@ -24,18 +25,17 @@ EPS = 1.5e-4
 PERIODS = 1500
 
 
-def paced_run(rigs, tmp_path: Path, *extra: str):  # noqa: ANN001, ANN201
+def paced_run(rigs: StartRig, tmp_path: Path, *extra: str) -> tuple[Rig, Observer]:
     """A recorded run paced at 200x real time (~10 s), and an observer of its impacts."""
     cfg = pair_config(tmp_path / "c.yaml", EPS)
     rig = rigs("run", "--config", str(cfg), "--periods", str(PERIODS), "--rate", "200",
                "--record", str(tmp_path / "bag"), "--summary", str(tmp_path / "s.json"), *extra)
-    wait_for(lambda: rig.domain is not None, 20, "the rig to announce its domain")
-    obs = Observer(rig.domain)
+    obs = Observer(rig.announced_domain())
     wait_for(lambda: obs.count("clock_2") >= 200, 60, "clock_2 knocking")
     return rig, obs
 
 
-def stall(pid: int, seconds: float, *, noticed=None) -> None:  # noqa: ANN001
+def stall(pid: int, seconds: float, *, noticed: Callable[[], object] | None = None) -> None:
     """SIGSTOP for `seconds` (the stall under test), SIGCONT even if the check fails."""
     os.kill(pid, signal.SIGSTOP)
     t0 = time.monotonic()
@@ -47,7 +47,9 @@ def stall(pid: int, seconds: float, *, noticed=None) -> None:  # noqa: ANN001
         os.kill(pid, signal.SIGCONT)
 
 
-def test_a_stalled_clock_is_waited_for_and_the_run_stays_exact(rigs, tmp_path: Path) -> None:
+def test_a_stalled_clock_is_waited_for_and_the_run_stays_exact(
+    rigs: StartRig, tmp_path: Path
+) -> None:
     rig, obs = paced_run(rigs, tmp_path)
     try:
         pid = rig.children()["clock_2"]
@@ -66,7 +68,7 @@ def test_a_stalled_clock_is_waited_for_and_the_run_stays_exact(rigs, tmp_path: P
     assert "clock_2 silent for" in rig.text  # the others noticed, and said they wait
 
 
-def test_a_stalled_analyzer_declares_no_live_clock_lost(rigs, tmp_path: Path) -> None:
+def test_a_stalled_analyzer_declares_no_live_clock_lost(rigs: StartRig, tmp_path: Path) -> None:
     rig, obs = paced_run(rigs, tmp_path)
     try:
         stall(rig.children()["analyzer"], 5.0)
@@ -81,8 +83,9 @@ def test_a_stalled_analyzer_declares_no_live_clock_lost(rigs, tmp_path: Path) ->
 
 
 @contextlib.contextmanager
-def by_hand(tmp_path: Path, cfg: Path, *run_args: str,
-            env_of: dict[str, dict[str, str]] | None = None) -> Iterator[tuple[dict, Observer]]:
+def by_hand(
+    tmp_path: Path, cfg: Path, *run_args: str, env_of: dict[str, dict[str, str]] | None = None
+) -> Iterator[tuple[dict[str, Node], Observer]]:
     """The run's nodes started as `ros2 run` would start them on their hosts, without the
     launcher (which ends a run as soon as a node dies): {name: node}, and an observer."""
     nodes, _ = plan(parser().parse_args(["run", "--config", str(cfg), *run_args]))
@@ -126,7 +129,9 @@ def test_a_killed_clock_is_lost_and_the_replay_reports_the_same_loss(tmp_path: P
     assert played == live
 
 
-def test_a_loss_elsewhere_that_comes_back_fails_the_run(tmp_path: Path, capfd) -> None:
+def test_a_loss_elsewhere_that_comes_back_fails_the_run(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
     """clock_2 on "another host" (a host key of its own): a lapse there cannot be checked
     against its pid, so after loss_timeout it is lost; when it comes back the run is not
     exact, says why, and the analyzer exits non-zero."""
@@ -179,7 +184,7 @@ def test_a_bad_analyzer_parameter_ends_the_run_at_once(tmp_path: Path) -> None:
     assert took < 6.0, f"{took:.1f} s"
 
 
-def test_a_stranger_on_the_impacts_topic_is_refused(rigs, tmp_path: Path) -> None:
+def test_a_stranger_on_the_impacts_topic_is_refused(rigs: StartRig, tmp_path: Path) -> None:
     from std_msgs.msg import Header
 
     rig, obs = paced_run(rigs, tmp_path)
@@ -200,7 +205,7 @@ def test_a_stranger_on_the_impacts_topic_is_refused(rigs, tmp_path: Path) -> Non
     assert "Traceback" not in rig.text
 
 
-def test_a_stranger_on_the_crossings_topic_is_refused(rigs, tmp_path: Path) -> None:
+def test_a_stranger_on_the_crossings_topic_is_refused(rigs: StartRig, tmp_path: Path) -> None:
     from std_msgs.msg import Header
 
     rig, obs = paced_run(rigs, tmp_path)
