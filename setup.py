@@ -1,13 +1,24 @@
+import xml.etree.ElementTree as ET
 from glob import glob
+from pathlib import Path
 
 from setuptools import Extension, find_packages, setup
 
 PACKAGE = "huygens_ros"
 EXECUTABLES = ["clock", "photogate", "analyzer", "player"]
 
+
+def manifest_version() -> str:
+    """The version package.xml gives: its one source (colcon and rosdep read that file)."""
+    version = ET.parse(Path(__file__).resolve().parent / "package.xml").findtext("version")
+    if not version:
+        raise SystemExit("package.xml: no <version>")
+    return version.strip()
+
+
 setup(
     name=PACKAGE,
-    version="0.1.0",
+    version=manifest_version(),
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
     # The exact event loop in C for whole runs and maps; loaded with ctypes, no Python API.
     ext_modules=[

@@ -68,3 +68,15 @@ def test_with_ros2_on_path_the_real_ros2_run_is_used(index: Path, tmp_path: Path
     ros2.write_text("#!/bin/sh\nexit 0\n")
     ros2.chmod(0o755)
     assert processes.executable("clock") == ["ros2", "run", "huygens_ros", "clock"]
+
+
+def test_the_version_is_the_one_package_xml_gives(index: Path) -> None:
+    """package.xml is the version's one source: the installed package reports it."""
+    import xml.etree.ElementTree as ET
+
+    import huygens_ros
+
+    source = Path(__file__).resolve().parents[2] / "package.xml"
+    installed = index / "share" / "huygens_ros" / "package.xml"
+    versions = {ET.parse(p).findtext("version") for p in (source, installed)}
+    assert versions == {huygens_ros.__version__}
