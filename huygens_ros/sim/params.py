@@ -192,7 +192,7 @@ class ClockOptions(TypedDict, total=False):
     amplitude: float | None
     noise: float
     stop_at_period: int
-    stop_mode: str
+    stop_mode: StopMode
 
 
 def detuned_pair(
