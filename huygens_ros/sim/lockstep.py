@@ -460,10 +460,6 @@ class ClockProcess:
         return Status(self.i, self._promise(), self.seen[self.i], self.state, end_bits,
                       self.motion_count, stamp_ns(self.pendulum.t), tuple(self.seen), look)
 
-    def next_event_time(self) -> float:
-        """Simulated time of the next event this clock will take (for pacing at a rate)."""
-        k = self.pendulum.next_kick_time() if self.state == RUNNING else INF
-        return min(k, self.pending[0][0]) if self.pending else k
 
 
 def _knocks_first(floor: float, after: float, delay: Sequence[float],
@@ -489,68 +485,3 @@ def _knocks_first(floor: float, after: float, delay: Sequence[float],
         if first - _MARGIN_NS / 1e9 < floor:
             floor = first - _MARGIN_NS / 1e9
     return floor
-
-
-def run_in_process(
-    clocks: Sequence[ClockParams],
-    alpha: Sequence[Sequence[float]],
-    delay: Sequence[Sequence[float]],
-    *,
-    seed: int = 0,
-    periods: int,
-    order: Sequence[int] | None = None,
-    implicit: bool = True,
-    counts: dict[str, int] | None = None,
-) -> list[list[int]]:
-    """Drive N ClockProcesses by passing their messages around in one process.
-
-    For tests: the message order is scrambled by `order` (which clock gets to step
-    next), yet the impacts must come out identical to the whole-run core's.
-    Returns each clock's impact stamps; `counts` (if given) gets the messages sent.
-    A clock is stepped with quiet=True only after a whole round in which nothing moved,
-    as a node is after its quiet time.
-    """
-    n = len(clocks)
-    check_delays(delay)
-    procs = [
-        ClockProcess(i, n, clocks[i], alpha=alpha[i], delay=[delay[i][j] for j in range(n)],
-                     seed=seed, periods=periods, reference_period=clocks[0].period,
-                     motion=False, wall_delay=delay if implicit else None)
-        for i in range(n)
-    ]
-    stamps: list[list[int]] = [[] for _ in range(n)]
-    inbox: list[list[tuple[str, object]]] = [[] for _ in range(n)]
-    for p in procs:
-        st = p.make_status()
-        for q in procs:
-            q.on_status(st)
-    schedule = [*(order or ()), *range(n)]
-    idle = 0
-    step = 0
-    tally = counts if counts is not None else {}
-    tally.setdefault("impacts", 0)
-    tally.setdefault("statuses", 0)
-    while not all(p.done for p in procs):
-        i = schedule[step % len(schedule)]
-        step += 1
-        p = procs[i]
-        for kind, value in inbox[i]:
-            p.on_impact(*value) if kind == "impact" else p.on_status(value)  # type: ignore[arg-type]
-        inbox[i].clear()
-        kicks, _, status = p.step(quiet=idle >= len(schedule))
-        tally["impacts"] += len(kicks)
-        tally["statuses"] += status is not None
-        for k in kicks:
-            stamps[i].append(k.stamp)
-            for j in range(n):
-                if j != i:
-                    inbox[j].append(("impact", (i, k.stamp)))
-        if status is not None:
-            for j in range(n):
-                if j != i:
-                    inbox[j].append(("status", status))
-        idle = 0 if (kicks or status) else idle + 1
-        if idle > 2 * len(schedule) and not any(inbox):
-            raise RuntimeError("lockstep deadlock")  # a protocol bug, never a user error
-    return stamps
-

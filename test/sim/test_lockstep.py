@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from lockstep_harness import run_in_process
 
 from huygens_ros.errors import ParameterError
 from huygens_ros.sim.lockstep import (
@@ -16,7 +17,6 @@ from huygens_ros.sim.lockstep import (
     Status,
     check_delays,
     float_bits,
-    run_in_process,
 )
 from huygens_ros.sim.params import (
     PAPER_ALPHA,
