@@ -22,7 +22,7 @@ import numpy as np
 from huygens_ros.errors import ParameterError
 from huygens_ros.sim import wall as _wall
 from huygens_ros.sim.params import ClockParams, WallParams
-from huygens_ros.sim.pendulum import _NOISE_BLOCK, INF, clock_rng
+from huygens_ros.sim.pendulum import _NOISE_BLOCK, INF, Pendulum, clock_rng
 
 _ABI = 3
 _OK, _FULL_IMPACTS, _FULL_PHASE, _NOISE, _SIM_ERROR, _TOO_LONG = 0, 1, 2, 3, -1, -3
@@ -44,29 +44,10 @@ def _load() -> ctypes.CDLL | None:
         except (OSError, AttributeError):
             continue
         p, i64, d = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
-        fn.argtypes = [
-            ctypes.c_int,
-            p,
-            p,
-            p,
-            p,
-            p,
-            p,
-            p,
-            i64,
-            d,
-            d,
-            i64,
-            p,
-            p,
-            p,
-            i64,
-            p,
-            p,
-            p,
-            p,
-            p,
-        ]
+        # hk_run's signature: n; dpar, ipar, alpha, delay, draws, draw_off, draw_len;
+        # periods, until, period0; imp_cap, kick_t, imp_stamp, imp_clock; phase_cap,
+        # phase, counts, stopped, end_out, final.
+        fn.argtypes = [ctypes.c_int, *[p] * 7, i64, d, d, i64, p, p, p, i64, *[p] * 5]
         fn.restype = ctypes.c_int
         lib.hk_math.argtypes = [i64, p, p, p, p, p]
         lib.hk_math.restype = None
@@ -143,85 +124,26 @@ def _kernel_run(
     `final`, an (n, 9) float array, receives each clock's end state (t, theta, R, q_rest,
     noise, cycles, resting, held, driven): the tests compare what a Run does not show.
     """
-    assert _LIB is not None
-    clocks, pend, n = w.params, w.pendulums, len(w.pendulums)
     span = min(
         INF if until is None else until,
-        INF if periods is None else periods * clocks[0].period * _SLACK,
+        INF if periods is None else periods * w.params[0].period * _SLACK,
     )
     if span > _MAX_TIME:
         return _TOO_LONG, None
-    dpar = np.array(
-        [
-            [p.omega, p.mu, p.h, p.c, p.loss, p.sigma, p.t, p.theta, p.R, p.q_rest, p.noise]
-            for p in pend
-        ]
-    )
-    ipar = np.array(
-        [
-            [
-                p.cycles,
-                p.resting,
-                p.held,
-                p.driven,
-                int(c.stop_at_period),
-                int(c.stop_mode == "run_down"),
-            ]
-            for p, c in zip(pend, clocks, strict=True)
-        ],
-        dtype=np.int64,
-    )
-    alpha = np.ascontiguousarray(w.wall.alpha, dtype=float)
-    delay = np.ascontiguousarray(w.wall.delay, dtype=float)
+    inputs = _Inputs(w, periods, until)
     # Kicks expected in the span; a stopped clock kicks less, an undriven one wraps instead.
-    expect = [int(span * p.omega / (2.0 * math.pi)) + 64 for p in pend]
-    noise = [
-        # A Pendulum with noise and theta < pi drew its first value in __init__.
-        _Noise(seed, i, int(p.theta < math.pi), expect[i]) if p.sigma > 0.0 else None
-        for i, p in enumerate(pend)
-    ]
+    expect = [int(span * p.omega / (2.0 * math.pi)) + 64 for p in w.pendulums]
+    noise = _noise_streams(w.pendulums, seed, expect)
     imp_cap = sum(expect)
     phase_cap = expect[0] if periods is None else min(int(periods), expect[0])
     imp_max, phase_max = _GROWTH * imp_cap, _GROWTH * phase_cap
     while True:
-        streams = [np.empty(0) if z is None else z.draws[z.used :] for z in noise]
-        draws = np.concatenate(streams)
-        draw_len = np.array([len(s) for s in streams], dtype=np.int64)
-        draw_off = np.concatenate([[0], np.cumsum(draw_len)[:-1]]).astype(np.int64)
-        kick_t = np.empty(imp_cap)
-        stamps = np.empty(imp_cap, dtype=np.int64)
-        who = np.empty(imp_cap, dtype=np.int32)
-        phase = np.empty(phase_cap * n)
-        counts = np.zeros(3, dtype=np.int64)
-        stopped = np.empty(n)
-        end = np.empty(1)
-        rc = _LIB.hk_run(
-            n,
-            dpar.ctypes.data,
-            ipar.ctypes.data,
-            alpha.ctypes.data,
-            delay.ctypes.data,
-            draws.ctypes.data,
-            draw_off.ctypes.data,
-            draw_len.ctypes.data,
-            0 if periods is None else int(periods),
-            INF if until is None else float(until),
-            clocks[0].period,
-            imp_cap,
-            kick_t.ctypes.data,
-            stamps.ctypes.data,
-            who.ctypes.data,
-            phase_cap,
-            phase.ctypes.data,
-            counts.ctypes.data,
-            stopped.ctypes.data,
-            end.ctypes.data,
-            None if final is None else final.ctypes.data,
-        )
+        out = _Outputs(inputs.n, imp_cap, phase_cap)
+        rc = _call(inputs, _Draws(noise), out, final)
         if rc == _OK:
-            break
+            return rc, out.run(until)
         if rc == _NOISE:
-            z = noise[int(counts[2])]
+            z = noise[int(out.counts[2])]
             assert z is not None
             z.extend(2 * z.available)
         elif rc == _FULL_IMPACTS and imp_cap < imp_max:
@@ -232,22 +154,125 @@ def _kernel_run(
             # A SimulationError, or far more kicks than the span holds: Wall.run's
             # `periods` end never comes if clock 0 rests by friction while others run.
             return rc, None
-    m, rows = int(counts[0]), int(counts[1])
-    who, kick_t, end_time = who[:m], kick_t[:m], float(end[0])
+
+
+def _noise_streams(pend: Sequence[Pendulum], seed: int,
+                   expect: Sequence[int]) -> list[_Noise | None]:
+    return [
+        # A Pendulum with noise and theta < pi drew its first value in __init__.
+        _Noise(seed, i, int(p.theta < math.pi), expect[i]) if p.sigma > 0.0 else None
+        for i, p in enumerate(pend)
+    ]
+
+
+class _Inputs:
+    """The wall's parameters and state as the kernel's arrays (what one attempt reads)."""
+
+    def __init__(self, w: _wall.Wall, periods: int | None, until: float | None) -> None:
+        clocks, pend = w.params, w.pendulums
+        self.n = len(pend)
+        self.dpar = np.array(
+            [
+                [p.omega, p.mu, p.h, p.c, p.loss, p.sigma, p.t, p.theta, p.R, p.q_rest, p.noise]
+                for p in pend
+            ]
+        )
+        self.ipar = np.array(
+            [
+                [
+                    p.cycles,
+                    p.resting,
+                    p.held,
+                    p.driven,
+                    int(c.stop_at_period),
+                    int(c.stop_mode == "run_down"),
+                ]
+                for p, c in zip(pend, clocks, strict=True)
+            ],
+            dtype=np.int64,
+        )
+        self.alpha = np.ascontiguousarray(w.wall.alpha, dtype=float)
+        self.delay = np.ascontiguousarray(w.wall.delay, dtype=float)
+        self.periods = 0 if periods is None else int(periods)
+        self.until = INF if until is None else float(until)
+        self.reference_period = clocks[0].period
+
+
+class _Draws:
+    """Every clock's unused noise draws, end to end, with each clock's offset and length."""
+
+    def __init__(self, noise: Sequence[_Noise | None]) -> None:
+        streams = [np.empty(0) if z is None else z.draws[z.used :] for z in noise]
+        self.values = np.concatenate(streams)
+        self.length = np.array([len(s) for s in streams], dtype=np.int64)
+        self.offset = np.concatenate([[0], np.cumsum(self.length)[:-1]]).astype(np.int64)
+
+
+class _Outputs:
+    """The arrays one attempt of the kernel fills, sized by its capacities."""
+
+    def __init__(self, n: int, imp_cap: int, phase_cap: int) -> None:
+        self.n = n
+        self.imp_cap = imp_cap
+        self.phase_cap = phase_cap
+        self.kick_t = np.empty(imp_cap)
+        self.stamps = np.empty(imp_cap, dtype=np.int64)
+        self.who = np.empty(imp_cap, dtype=np.int32)
+        self.phase = np.empty(phase_cap * n)
+        self.counts = np.zeros(3, dtype=np.int64)  # impacts, phase rows, noise-short clock
+        self.stopped = np.empty(n)
+        self.end = np.empty(1)
+
+    def run(self, until: float | None) -> _wall.Run:
+        """The Run of a finished attempt, as Wall.run builds it."""
+        n = self.n
+        m, rows = int(self.counts[0]), int(self.counts[1])
+        who, kick_t, end_time = self.who[:m], self.kick_t[:m], float(self.end[0])
+        return _wall.Run(
+            kicks=[kick_t[who == i] for i in range(n)],
+            impacts=_impact_tuples(self.stamps[:m], who),
+            phase=self.phase[: rows * n].reshape(rows, n).copy(),
+            # Wall.run keeps the `until` object itself unless a kick ended the run earlier.
+            end_time=until if until is not None and end_time == until else end_time,
+            stopped=self.stopped.tolist(),
+        )
+
+
+def _call(inp: _Inputs, draws: _Draws, out: _Outputs, final: np.ndarray | None) -> int:
+    """One hk_run over the arrays, in the order of its C signature."""
+    assert _LIB is not None
+    return int(_LIB.hk_run(
+        inp.n,
+        inp.dpar.ctypes.data,
+        inp.ipar.ctypes.data,
+        inp.alpha.ctypes.data,
+        inp.delay.ctypes.data,
+        draws.values.ctypes.data,
+        draws.offset.ctypes.data,
+        draws.length.ctypes.data,
+        inp.periods,
+        inp.until,
+        inp.reference_period,
+        out.imp_cap,
+        out.kick_t.ctypes.data,
+        out.stamps.ctypes.data,
+        out.who.ctypes.data,
+        out.phase_cap,
+        out.phase.ctypes.data,
+        out.counts.ctypes.data,
+        out.stopped.ctypes.data,
+        out.end.ctypes.data,
+        None if final is None else final.ctypes.data,
+    ))
+
+
+def _impact_tuples(stamps: np.ndarray, who: np.ndarray) -> list[tuple[int, int]]:
     # A run's impacts are ~1e5 tuples: the cyclic GC would walk them all several times
     # over while they are made, and no cycle can form among ints in tuples.
     gc_was_on = gc.isenabled()
     gc.disable()
     try:
-        impacts = list(zip(stamps[:m].tolist(), who.tolist(), strict=True))
+        return list(zip(stamps.tolist(), who.tolist(), strict=True))
     finally:
         if gc_was_on:
             gc.enable()
-    return rc, _wall.Run(
-        kicks=[kick_t[who == i] for i in range(n)],
-        impacts=impacts,
-        phase=phase[: rows * n].reshape(rows, n).copy(),
-        # Wall.run keeps the `until` object itself unless a kick ended the run earlier.
-        end_time=until if until is not None and end_time == until else end_time,
-        stopped=stopped.tolist(),
-    )
