@@ -306,9 +306,9 @@ def test_input_errors() -> None:
 def test_lenient_where_the_graph_is_untidy() -> None:
     r = run(1.5e-4, stop2=6000)
     ev = events(r, stop=False)
-    # A prediction may be None (no theory value); analysis.py's annotation says float only.
+    # A prediction may be None (no theory value).
     preds_in = {"locked_delay_paper": None, "alpha_min": 6e-4}
-    a = Analyzer(NAMES, predictions=preds_in)  # type: ignore[arg-type]
+    a = Analyzer(NAMES, predictions=preds_in)
     assert a.last_delay is None
     feed(a, ev[:4000])
     assert a.last_delay == pytest.approx(-0.48, abs=0.02)
