@@ -124,10 +124,7 @@ def _kernel_run(
     `final`, an (n, 9) float array, receives each clock's end state (t, theta, R, q_rest,
     noise, cycles, resting, held, driven): the tests compare what a Run does not show.
     """
-    span = min(
-        INF if until is None else until,
-        INF if periods is None else periods * w.params[0].period * _SLACK,
-    )
+    span = _span(w, periods, until)
     if span > _MAX_TIME:
         return _TOO_LONG, None
     inputs = _Inputs(w, periods, until)
@@ -154,6 +151,14 @@ def _kernel_run(
             # A SimulationError, or far more kicks than the span holds: Wall.run's
             # `periods` end never comes if clock 0 rests by friction while others run.
             return rc, None
+
+
+def _span(w: _wall.Wall, periods: int | None, until: float | None) -> float:
+    """The sim time (s) the run may last, at most."""
+    return min(
+        INF if until is None else until,
+        INF if periods is None else periods * w.params[0].period * _SLACK,
+    )
 
 
 def _noise_streams(pend: Sequence[Pendulum], seed: int,
