@@ -9,7 +9,6 @@ times are simulated time, so a bag replays the run, not the machine's timing.
 from __future__ import annotations
 
 import json
-import math
 import time
 from pathlib import Path
 
@@ -33,6 +32,7 @@ from std_msgs.msg import (
 
 from huygens_ros.errors import ForeignMessageError, ParameterError
 from huygens_ros.lab.analysis import Analyzer
+from huygens_ros.lab.run_summary import run_summary, summary_paths, write_summary
 from huygens_ros.lab.sequencer import CROSSING, Sequencer
 from huygens_ros.nodes.common import (
     RawTaps,
@@ -46,7 +46,8 @@ from huygens_ros.nodes.common import (
 from huygens_ros.nodes.watch import Watcher, foreign, went_back
 from huygens_ros.ros import convert, topics
 from huygens_ros.ros.peers import LOSS_TIMEOUT, Verdict
-from huygens_ros.sim.lockstep import DONE, RETIRED, RUNNING, Status
+from huygens_ros.ros.progress import Acks, ClockProgress, Every, missing, progress_line, shortfall
+from huygens_ros.sim.lockstep import RETIRED, RUNNING
 
 NOT_EXACT = 4  # exit code: the run ended, but it is not the exact model's (see "reason")
 
@@ -79,14 +80,29 @@ class AnalyzerNode(Node):
         # are not the clocks, and their silence means nothing.
         self.playback = bool(self.expect)
         self.analysis = Analyzer(self.names, window=self.window, predictions=predictions)
-        self.bag = None
-        self.counts: dict[str, int] = {}
-        self.types = topics.graph_topics(self.names)
-        self.deterministic = topics.deterministic_topics(self.names)
-        if self.record:
-            self._open_bag(lease)
+        self._make_recording(lease)
+        self._make_publishers()
+        self.clocks = ClockProgress(n, counts_impacts=True)
+        self.untrusted: list[str] = []  # why the run is not the exact model's, in order
+        self.revived = False
+        self.last_impact = [-1] * n  # ns
+        self.released = [-1] * n  # ns: the latest crossing handed to the analysis
+        self.watcher = None if self.playback else Watcher(
+            self, self.names, me=None, lease=lease, loss_timeout=loss_timeout,
+            done=self.clocks.done, on_revived=self._revived)
+        self.crossings = 0
+        self.gate: list[int] | None = None
+        self.clock_ns = 0
+        self._make_taps(lease)
+        self.order = Sequencer(n, gated=self.with_photogate)
+        self.acks = Acks(self.lead)
+        self._moved = True  # motion or photogate progress since the last tick
+        self.reported = False
+        self.started = time.monotonic()
+        self.progress_due = Every(2.0, first=self.started + 2.0)
 
-        data, status = topics.data_qos(), topics.status_qos(lease)
+    def _make_publishers(self) -> None:
+        data = topics.data_qos()
         self.pubs = {
             topics.LOCKED: self.create_publisher(Bool, topics.LOCKED, topics.latched_qos()),
             topics.SUMMARY: self.create_publisher(String, topics.SUMMARY, topics.latched_qos()),
@@ -101,24 +117,10 @@ class AnalyzerNode(Node):
             self._lazy_publisher(topics.period(name), data)
             if name != self.names[0]:
                 self._lazy_publisher(topics.delay(name), data)
-        self.status: list[Status | None] = [None] * n
-        self.lost = [False] * n
-        self.untrusted: list[str] = []  # why the run is not the exact model's, in order
-        self.revived = False
-        self.last_impact = [-1] * n  # ns
-        self.released = [-1] * n  # ns: the latest crossing handed to the analysis
-        self.watcher = None if self.playback else Watcher(
-            self, self.names, me=None, lease=lease, loss_timeout=loss_timeout,
-            done=self._done, on_revived=self._revived)
-        self.impacts = [0] * n
-        self.motion = [0] * n
-        self.motion_t = [0.0] * n
-        self.crossings = 0
-        self.gate: list[int] | None = None
-        self.clock_ns = 0
-        self.latest_ns = 0  # the latest log time of anything received
 
+    def _make_taps(self, lease: float) -> None:
         # Everything is read in batches; only events (liveliness, matching) take the executor.
+        data, status = topics.data_qos(), topics.status_qos(lease)
         self.taps = RawTaps(self)
         self.taps.add(Header, topics.IMPACTS, self.on_impact, data)
         self.taps.add(Header, topics.CROSSINGS, self.on_crossing, data)
@@ -134,14 +136,17 @@ class AnalyzerNode(Node):
         # The gate's progress releases crossings, so a stop that came before it (a status
         # already here) must be in the sequencer first.
         self.taps.add(Int64MultiArray, topics.PHOTOGATE_STATUS, self.on_gate, status, last=True)
-        self.order = Sequencer(n, gated=self.with_photogate)
-        self.acked = -math.inf
-        self._moved = True  # motion or photogate progress since the last tick
-        self.reported = False
-        self.started = time.monotonic()
-        self._next_progress = self.started + 2.0
 
     # -- recording --------------------------------------------------------------------------
+    def _make_recording(self, lease: float) -> None:
+        self.bag = None
+        self.counts: dict[str, int] = {}  # messages by topic, recorded or not
+        self.latest_ns = 0  # the latest log time of anything received
+        self.types = topics.graph_topics(self.names)
+        self.deterministic = topics.deterministic_topics(self.names)
+        if self.record:
+            self._open_bag(lease)
+
     def _open_bag(self, lease: float) -> None:
         from huygens_ros.bag.writer import BagWriter
 
@@ -197,7 +202,7 @@ class AnalyzerNode(Node):
         self.last_impact[k] = stamp  # a clock publishes its kicks in time order
         self._write(topics.IMPACTS, stamp, raw)
         self._heard(k, "an impact of it arrived after the loss")
-        self.impacts[k] += 1
+        self.clocks.on_impact(k)
         self.analysis.add_impact(name, stamp / 1e9)
 
     def on_crossing(self, raw: bytes) -> None:
@@ -248,8 +253,7 @@ class AnalyzerNode(Node):
         def cb(raw: bytes) -> None:
             s = convert.parse_status_cdr(raw, n)
             self._heard(k, "a status of it arrived after the loss")
-            before = self.status[k]
-            self.status[k] = s
+            before = self.clocks.on_status(k, s)
             self._write(topics.lockstep(self.names[k]), s.time, raw)
             if s.state == RETIRED and (before is None or before.state == RUNNING):
                 self.order.stop(k, s.time / 1e9, "stopped")
@@ -258,12 +262,8 @@ class AnalyzerNode(Node):
         return cb
 
     # -- trust: losses, and clocks that come back after one ------------------------------
-    def _done(self, k: int) -> bool:
-        s = self.status[k]
-        return s is not None and s.state == DONE
-
     def _heard(self, k: int, how: str) -> None:
-        if self.lost[k] and self.watcher is not None:
+        if self.clocks.lost[k] and self.watcher is not None:
             self.watcher.alive(k, how)
 
     def watch_peers(self) -> None:
@@ -272,13 +272,13 @@ class AnalyzerNode(Node):
         for v in self.watcher.check(lambda: self.taps.take()):
             # Where its record ends: its last motion or impact, all of which are in (a
             # dead process sends nothing more, and the queues were emptied first).
-            t = max(self.motion_t[v.peer], self.last_impact[v.peer] / 1e9)
+            t = max(self.clocks.motion_end[v.peer], self.last_impact[v.peer] / 1e9)
             self._lose(v.peer, t, v.why)
             self._event({"event": "lost", "clock": self.names[v.peer], "t": t, "why": v.why},
                         t)
 
     def _lose(self, k: int, t: float, why: str) -> None:
-        self.lost[k] = True
+        self.clocks.lose(k)
         self.untrusted.append(f"{self.names[k]} lost at t = {t:.3f} s: {why}")
         self.get_logger().warning(f"lost {self.names[k]} at t = {t:.3f} s ({why})")
         self.order.stop(k, t, "lost")
@@ -288,7 +288,7 @@ class AnalyzerNode(Node):
         self.revived = True
         self.untrusted.append(v.why)
         self._event({"event": "revived", "clock": self.names[v.peer], "why": v.why},
-                    max(self.motion_t))
+                    self.clocks.end)
 
     def _event(self, event: dict, t: float) -> None:
         # Logged just after t: a replay hands it over after everything stamped up to t.
@@ -306,7 +306,7 @@ class AnalyzerNode(Node):
         except (ValueError, KeyError, TypeError):
             raise ForeignMessageError(
                 foreign(self, topics.EVENTS, f"not a rig event: {msg.data[:60]!r}")) from None
-        if kind == "lost" and not self.lost[k]:
+        if kind == "lost" and not self.clocks.lost[k]:
             self._lose(k, float(event["t"]), why)
         elif kind == "revived":
             self.revived = True
@@ -316,10 +316,10 @@ class AnalyzerNode(Node):
     def _motion_cb(self, k: int):  # noqa: ANN202
         def cb(raw: bytes) -> None:
             self._heard(k, "its motion arrived after the loss")
-            self.motion[k] += 1
-            self.motion_t[k] = convert.parse_motion_end_cdr(raw)
+            end = convert.parse_motion_end_cdr(raw)
+            self.clocks.on_motion(k, end)
             self._moved = True
-            self._write(topics.motion(self.names[k]), convert.ns_ceil(self.motion_t[k]), raw)
+            self._write(topics.motion(self.names[k]), convert.ns_ceil(end), raw)
 
         return cb
 
@@ -329,39 +329,28 @@ class AnalyzerNode(Node):
             # Playback: the player sends in log-time order, whichever topics it plays (a
             # subset may have no motion or gate status to measure progress by).
             return self.latest_ns / 1e9
-        live = [self.motion_t[k] for k, s in enumerate(self.status)
-                if not self.lost[k] and (s is None or s.state == RUNNING)]
-        mark = min(live) if live else max(self.motion_t)
+        mark = self.clocks.watermark(until_motion=False)
         if self.with_photogate and self.photogate_paces:
             mark = min(mark, self.gate[2] / 1e9) if self.gate is not None else 0.0
         return mark
 
     def tick(self) -> None:
         now = time.monotonic()
-        if now >= self._next_progress:
-            self._next_progress = now + 2.0
-            self.get_logger().info(self.progress(now))
+        if self.progress_due.due(now):
+            self.get_logger().info(progress_line(
+                kicks=self.clocks.impacts[0], sim=self.clocks.end, elapsed=now - self.started,
+                delay=self.analysis.last_delay))
         if not self._moved:
             return
         self._moved = False
         mark = self.watermark()
-        if mark >= self.acked + self.lead / 4:
-            self.acked = mark
+        if self.acks.due(mark):
             ns = convert.ns_ceil(mark)
             self._publish(topics.ACK, convert.int_msg(ns), ns)
 
-    def progress(self, now: float) -> str:
-        sim = max(self.motion_t)
-        kicks = self.impacts[0]
-        ratio = sim / max(now - self.started, 1e-9)
-        d = self.analysis.last_delay
-        delay = "n/a" if d is None else f"{d:+.3f}"
-        return f"period {kicks}  t = {sim:.0f} s  sim/real = {ratio:.0f}x  delay = {delay} periods"
-
     def missing(self) -> dict[str, tuple[int, int]]:
         """Playback: topics still short of what the player said it would send (got, of)."""
-        return {t: (self.counts.get(t, 0), n) for t, n in self.expect.items()
-                if self.counts.get(t, 0) < n}
+        return missing(self.expect, self.counts)
 
     def player_gone(self) -> bool:
         return all(self.count_publishers(t) == 0 for t in self.expect)
@@ -376,13 +365,8 @@ class AnalyzerNode(Node):
             self.order.gated = False
             self._advance()
             return True
-        for k, s in enumerate(self.status):
-            if self.lost[k]:
-                continue
-            if s is None or s.state != DONE:
-                return False
-            if self.impacts[k] < s.kicks or self.motion[k] < s.motion:
-                return False
+        if not self.clocks.finished():
+            return False
         if self.with_photogate:
             done = self.gate is not None and self.gate[0] == 2 and self.crossings >= self.gate[1]
             return done and self.order.pending == 0
@@ -391,29 +375,15 @@ class AnalyzerNode(Node):
     def finish(self, *, complete: bool = True) -> dict:
         """The summary: published, printed, written (atomically) where asked."""
         self.reported = True
-        summary = self.analysis.summary()
-        # complete False: interrupted before the run's end, or a lost clock came back (its
-        # impacts after the loss were heard by no one).  exact False: some clock's events
-        # were not all taken into account by the others; "reason" says which and why.
-        summary["complete"] = complete and not self.revived
-        summary["exact"] = not self.untrusted
-        summary["reason"] = "; ".join(self.untrusted) or None
-        summary["run"] = json.loads(self.run_info)
-        # Protocol chatter (statuses, acks) depends on timing; the physics' topics do not.
-        summary["messages"] = {t: c for t, c in sorted(self.counts.items())
-                               if t in self.deterministic}
+        summary = run_summary(
+            self.analysis.summary(), complete=complete, revived=self.revived,
+            untrusted=self.untrusted, run=json.loads(self.run_info), counts=self.counts,
+            deterministic=self.deterministic)
         text = json.dumps(summary, sort_keys=False)
-        end_ns = convert.ns_ceil(max(self.motion_t))
-        self._publish(topics.SUMMARY, convert.string_msg(text), end_ns)
+        self._publish(topics.SUMMARY, convert.string_msg(text), convert.ns_ceil(self.clocks.end))
         pretty = json.dumps(summary, indent=2)
         print(pretty, flush=True)
-        targets = [Path(self.summary_path)] if self.summary_path else []
-        if self.record:
-            targets.append(Path(self.record) / "summary.json")
-        for path in targets:
-            tmp = path.with_suffix(path.suffix + ".tmp")
-            tmp.write_text(pretty + "\n")
-            tmp.replace(path)
+        write_summary(pretty, summary_paths(summary_file=self.summary_path, record=self.record))
         return summary
 
     def on_shutdown(self) -> None:
@@ -454,7 +424,7 @@ def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
             idle_since = idle_since or now
             if node.expect and now - idle_since > 3.0 and node.player_gone():
                 # Never wait for ever on a playback that lost messages: say what is short.
-                short = ", ".join(f"{t} {g} of {n}" for t, (g, n) in node.missing().items())
+                short = shortfall(node.missing())
                 node.get_logger().error(f"the player is gone with messages missing: {short}")
                 node.finish(complete=False)
                 return 1

@@ -21,7 +21,7 @@ from huygens_ros.nodes.common import clock_names, flush_publishers, param, requi
 from huygens_ros.nodes.watch import Watcher
 from huygens_ros.ros import convert, topics
 from huygens_ros.ros.peers import LOSS_TIMEOUT
-from huygens_ros.sim.lockstep import DONE, RUNNING, Status
+from huygens_ros.ros.progress import ClockProgress
 from huygens_ros.sim.motion import rising_crossings
 
 RUNNING_GATE, DONE_GATE = 0, 2
@@ -49,10 +49,7 @@ class PhotogateNode(Node):
         self.names = clock_names(n)
         # One stream per gate, so a clock's timestamps never depend on the other's traffic.
         self.rngs = [np.random.default_rng([seed, k, 0x6A7E]) for k in range(n)]
-        self.motion_in = [0] * n
-        self.last_t = [0.0] * n
-        self.status: list[Status | None] = [None] * n
-        self.lost = [False] * n
+        self.clocks = ClockProgress(n, counts_impacts=False)
         self.crossings = 0
         self.pub = self.create_publisher(Header, topics.CROSSINGS, topics.data_qos())
         self.pub_status = self.create_publisher(
@@ -63,7 +60,7 @@ class PhotogateNode(Node):
         # before this gate's progress passes the lost clock, live as in playback.
         self.watcher = None if self.with_analyzer else Watcher(
             self, self.names, me=None, lease=lease, loss_timeout=loss_timeout,
-            done=self._done)
+            done=self.clocks.done)
         if self.with_analyzer:
             self.create_subscription(String, topics.EVENTS, self.on_event, topics.data_qos())
         for k, name in enumerate(self.names):
@@ -80,11 +77,9 @@ class PhotogateNode(Node):
     def _motion_cb(self, k: int):  # noqa: ANN202
         def cb(msg: Float64MultiArray) -> None:
             arcs = convert.motion_from(msg)
-            self.motion_in[k] += 1
             for t in rising_crossings(arcs, self.gate):
                 self._emit(k, t)
-            if arcs:
-                self.last_t[k] = arcs[-1][1]
+            self.clocks.on_motion(k, arcs[-1][1] if arcs else None)
 
         return cb
 
@@ -99,13 +94,9 @@ class PhotogateNode(Node):
         n = len(self.names)
 
         def cb(raw: bytes) -> None:
-            self.status[k] = convert.parse_status_cdr(raw, n)
+            self.clocks.on_status(k, convert.parse_status_cdr(raw, n))
 
         return cb
-
-    def _done(self, k: int) -> bool:
-        s = self.status[k]
-        return s is not None and s.state == DONE
 
     def on_event(self, msg: String) -> None:
         try:
@@ -114,7 +105,7 @@ class PhotogateNode(Node):
         except (ValueError, KeyError, TypeError):
             return  # the analyzer refuses strangers; the gate only needs its own verdicts
         if event.get("event") == "lost":
-            self.lost[k] = True
+            self.clocks.lose(k)
 
     def watch_peers(self, executor) -> None:  # noqa: ANN001
         if self.watcher is None:
@@ -122,7 +113,7 @@ class PhotogateNode(Node):
         for v in self.watcher.check(lambda: [executor.spin_once(timeout_sec=0.0)
                                              for _ in range(64)]):
             self.get_logger().warning(f"lost {v.why}")
-            self.lost[v.peer] = True
+            self.clocks.lose(v.peer)
 
     def flush(self) -> None:
         if self._queue and (not self.with_analyzer or self.pub.get_subscription_count() > 0):
@@ -134,19 +125,12 @@ class PhotogateNode(Node):
 
     def finished(self) -> bool:
         """Every clock has finished (or died) and all its motion has been seen."""
-        for k, s in enumerate(self.status):
-            if self.lost[k]:
-                continue
-            if s is None or s.state != DONE or self.motion_in[k] < s.motion:
-                return False
-        return not self._queue
+        return self.clocks.finished() and not self._queue
 
     def report(self, final: bool = False) -> None:
         """Progress for the analyzer's flow control: sim time fully processed, crossings."""
         # A stopped clock still counts until its last announced motion is processed.
-        live = [self.last_t[k] for k, s in enumerate(self.status) if not self.lost[k] and (
-            s is None or s.state == RUNNING or self.motion_in[k] < s.motion)]
-        mark = min(live) if live else max(self.last_t)
+        mark = self.clocks.watermark(until_motion=True)
         self.pub_status.publish(Int64MultiArray(data=[
             DONE_GATE if final else RUNNING_GATE, self.crossings, convert.ns_ceil(mark),
             *self.sent]))

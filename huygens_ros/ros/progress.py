@@ -1,0 +1,128 @@
+"""What a node knows of the clocks' progress: their statuses, the motion taken from each,
+which are lost; from that, when each is done, how far all are (the watermark), and when
+the run is over.  Also the analyzer's flow control and its progress line.
+
+Pure (no rclpy): the analyzer and the photogate feed it what they take from the wire.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from huygens_ros.sim.lockstep import DONE, RUNNING, Status
+
+__all__ = ["Acks", "ClockProgress", "Every", "missing", "progress_line", "shortfall"]
+
+
+class ClockProgress:
+    """The clocks of a run as one node sees them.
+
+    counts_impacts: the node hears the impacts, so a clock is all in only once its
+    announced kicks are too (the photogate hears motion only).
+    """
+
+    def __init__(self, n: int, *, counts_impacts: bool) -> None:
+        self.counts_impacts = counts_impacts
+        self.status: list[Status | None] = [None] * n
+        self.lost = [False] * n
+        self.motion = [0] * n  # motion messages taken
+        self.motion_end = [0.0] * n  # sim time (s) the latest of them reaches
+        self.impacts = [0] * n
+
+    def on_status(self, k: int, s: Status) -> Status | None:
+        """Clock k's latest status; returns the one it replaces."""
+        before = self.status[k]
+        self.status[k] = s
+        return before
+
+    def on_motion(self, k: int, end: float | None) -> None:
+        """A motion message of clock k reaching sim time `end` (None: it has no arcs)."""
+        self.motion[k] += 1
+        if end is not None:
+            self.motion_end[k] = end
+
+    def on_impact(self, k: int) -> None:
+        self.impacts[k] += 1
+
+    def lose(self, k: int) -> None:
+        self.lost[k] = True
+
+    def done(self, k: int) -> bool:
+        """k said it finished: its silence from now on is due, not a death."""
+        s = self.status[k]
+        return s is not None and s.state == DONE
+
+    def all_in(self, k: int) -> bool:
+        """k is done, and everything it said it sent has been taken."""
+        s = self.status[k]
+        if s is None or s.state != DONE or self.motion[k] < s.motion:
+            return False
+        return not self.counts_impacts or self.impacts[k] >= s.kicks
+
+    def finished(self) -> bool:
+        """Every clock is all in, or lost."""
+        return all(self.lost[k] or self.all_in(k) for k in range(len(self.status)))
+
+    def watermark(self, *, until_motion: bool) -> float:
+        """Sim time (s) up to which every clock still going has sent its motion: the
+        least of theirs, or the latest of all when none is going.
+
+        until_motion: a stopped clock is still going until all the motion it announced is
+        in (the photogate makes crossings from it); else only running clocks go.
+        """
+        live = [self.motion_end[k] for k, s in enumerate(self.status) if not self.lost[k] and (
+            s is None or s.state == RUNNING or (until_motion and self.motion[k] < s.motion))]
+        return min(live) if live else self.end
+
+    @property
+    def end(self) -> float:
+        """Sim time (s) the latest motion of any clock reaches."""
+        return max(self.motion_end)
+
+
+class Acks:
+    """Flow control: the clocks may run `lead` s of sim time past the last ack; an ack is
+    due each time the watermark has moved a quarter of that on."""
+
+    def __init__(self, lead: float) -> None:
+        self.lead = lead
+        self.acked = -math.inf
+
+    def due(self, mark: float) -> bool:
+        """The watermark is at `mark`: True if it is to be acked (it then is)."""
+        if mark >= self.acked + self.lead / 4:
+            self.acked = mark
+            return True
+        return False
+
+
+class Every:
+    """Something due every `seconds` (monotonic time), first at `first`."""
+
+    def __init__(self, seconds: float, *, first: float) -> None:
+        self.seconds = seconds
+        self.next = first
+
+    def due(self, now: float) -> bool:
+        if now >= self.next:
+            self.next = now + self.seconds
+            return True
+        return False
+
+
+def progress_line(*, kicks: int, sim: float, elapsed: float, delay: float | None) -> str:
+    """One log line: clock_1's periods, sim time, speed, and the latest delay."""
+    ratio = sim / max(elapsed, 1e-9)
+    shown = "n/a" if delay is None else f"{delay:+.3f}"
+    return f"period {kicks}  t = {sim:.0f} s  sim/real = {ratio:.0f}x  delay = {shown} periods"
+
+
+def missing(expect: Mapping[str, int], counts: Mapping[str, int]) -> dict[str, tuple[int, int]]:
+    """Playback: topics still short of what the player said it would send (got, of)."""
+    return {t: (counts.get(t, 0), n) for t, n in expect.items() if counts.get(t, 0) < n}
+
+
+def shortfall(short: Mapping[str, tuple[int, int]]) -> str:
+    """`missing`'s answer in words: "topic got of expected, ..."."""
+    return ", ".join(f"{t} {g} of {n}" for t, (g, n) in short.items())

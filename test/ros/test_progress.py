@@ -1,0 +1,115 @@
+"""The clocks' progress as a node sees it: done, all in, lost, the watermark; acks, the
+progress line, playback's shortfall.  Pure: no ROS."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from huygens_ros.ros.progress import (
+    Acks,
+    ClockProgress,
+    Every,
+    missing,
+    progress_line,
+    shortfall,
+)
+from huygens_ros.sim.lockstep import DONE, NEVER, NO_END, RETIRED, RUNNING, Status
+
+
+def status(state: int, *, kicks: int = 0, motion: int = 0, index: int = 0) -> Status:
+    return Status(index, NEVER, kicks, state, NO_END, motion, 0, (0, 0, 0))
+
+
+def test_a_clock_is_all_in_when_done_and_its_messages_are_taken() -> None:
+    c = ClockProgress(3, counts_impacts=True)
+    assert not c.done(0) and not c.all_in(0)
+    assert c.on_status(0, status(DONE, kicks=2, motion=1)) is None
+    assert c.done(0) and not c.all_in(0)  # nothing of it taken yet
+    c.on_motion(0, 5.0)
+    c.on_impact(0)
+    assert not c.all_in(0)  # one kick short
+    c.on_impact(0)
+    assert c.all_in(0)
+    before = status(DONE, kicks=2, motion=1)
+    c.on_status(1, before)
+    assert c.on_status(1, status(RUNNING)) is before
+    assert not c.done(1)
+
+
+def test_impacts_count_only_for_a_node_that_hears_them() -> None:
+    gate = ClockProgress(2, counts_impacts=False)
+    gate.on_status(0, status(DONE, kicks=40, motion=1))
+    gate.on_motion(0, 1.0)
+    assert gate.all_in(0)
+
+
+def test_finished_when_every_clock_is_all_in_or_lost() -> None:
+    c = ClockProgress(2, counts_impacts=False)
+    c.on_status(0, status(DONE, motion=1))
+    c.on_motion(0, 3.0)
+    assert not c.finished()  # clock_2 has said nothing
+    c.lose(1)
+    assert c.finished()
+    c.on_status(0, status(DONE, motion=2))  # it announced one more motion message
+    assert not c.finished()
+
+
+def test_watermark_is_the_least_of_the_clocks_still_going() -> None:
+    c = ClockProgress(3, counts_impacts=False)
+    for k, end in enumerate((7.0, 4.0, 9.0)):
+        c.on_motion(k, end)
+    assert c.watermark(until_motion=False) == 4.0
+    c.on_motion(1, None)  # an empty motion message moves nothing
+    assert c.motion[1] == 2 and c.watermark(until_motion=False) == 4.0
+    c.lose(1)
+    assert c.watermark(until_motion=False) == 7.0
+    # A stopped clock whose announced motion is not all in holds back only the photogate.
+    c.on_status(0, status(RETIRED, motion=3))
+    assert c.watermark(until_motion=False) == 9.0
+    assert c.watermark(until_motion=True) == 7.0
+    c.on_motion(0, 7.5)
+    assert c.watermark(until_motion=True) == 7.5  # one message of its three still to come
+    c.on_motion(0, 8.0)
+    assert c.watermark(until_motion=True) == 9.0
+    # None going: the latest motion of all, lost or not.
+    c.on_status(2, status(DONE))
+    assert c.watermark(until_motion=True) == 9.0 == c.end
+
+
+def test_acks_come_each_quarter_of_the_lead() -> None:
+    a = Acks(100.0)
+    assert a.due(0.0) and a.acked == 0.0
+    assert not a.due(24.9)
+    assert a.due(25.0) and a.acked == 25.0
+    assert not a.due(49.0)
+    assert a.due(80.0) and not a.due(100.0)
+    assert Acks(100.0).acked == -math.inf
+
+
+def test_every_is_due_once_per_interval() -> None:
+    e = Every(2.0, first=10.0)
+    assert [e.due(t) for t in (9.9, 10.0, 11.9, 12.0, 13.5, 14.0)] == [
+        False, True, False, True, False, True]
+
+
+def test_progress_line() -> None:
+    assert progress_line(kicks=120, sim=240.4, elapsed=2.0, delay=-0.4841) == (
+        "period 120  t = 240 s  sim/real = 120x  delay = -0.484 periods")
+    assert progress_line(kicks=0, sim=0.0, elapsed=0.0, delay=None).endswith("delay = n/a periods")
+
+
+@pytest.mark.parametrize(("counts", "short"), [
+    ({"/a": 3, "/b": 1}, {"/b": (1, 2)}),
+    ({"/a": 3, "/b": 2}, {}),
+    ({}, {"/a": (0, 3), "/b": (0, 2)}),
+])
+def test_missing_says_what_playback_still_lacks(counts: dict[str, int],
+                                                 short: dict[str, tuple[int, int]]) -> None:
+    assert missing({"/a": 3, "/b": 2}, counts) == short
+
+
+def test_shortfall_in_words() -> None:
+    assert shortfall({"/wall/impacts": (10, 12), "/clock": (0, 1)}) == (
+        "/wall/impacts 10 of 12, /clock 0 of 1")
