@@ -3,9 +3,12 @@
 Inputs, per clock: the times the pendulum crosses the photogate in the +q direction (one
 per period) and the escapement impact times.  Outputs, as they become known: each clock's
 running-average period, the delay between clock_1 and every other clock in period units,
-and lock-state changes.  :meth:`Analyzer.summary` gives the whole run's findings.  The parts:
-:mod:`~huygens_ros.lab.pairing` (running periods, pairing), :mod:`~huygens_ros.lab.plateaus`
-(lock detection), :mod:`~huygens_ros.lab.summary` (the summary's parts).
+and lock-state changes.  :meth:`Analyzer.summary` gives the whole run's findings.
+
+The Analyzer is the facade over its parts: :mod:`~huygens_ros.lab.pairing` (running
+periods, missed and doubled crossings, k-th crossing pairs), :mod:`~huygens_ros.lab.plateaus`
+(lock detection), :mod:`~huygens_ros.lab.sums` (the running sums both keep) and
+:mod:`~huygens_ros.lab.summary` (the summary's parts).
 
 Definitions (docs/ANALYSIS.md explains the choices):
 
