@@ -23,6 +23,7 @@ from huygens_ros.ros import cdr, convert, qos, topics
 from huygens_ros.ros.gate_status import GateStatus
 from huygens_ros.ros.peers import LOSS_TIMEOUT
 from huygens_ros.ros.progress import ClockProgress
+from huygens_ros.sim.lockstep import ClockState
 from huygens_ros.sim.motion import rising_crossings
 
 

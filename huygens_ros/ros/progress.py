@@ -72,7 +72,8 @@ class ClockProgress:
         in (the photogate makes crossings from it); else only running clocks go.
         """
         live = [self.motion_end[k] for k, s in enumerate(self.status) if not self.lost[k] and (
-            s is None or s.state == ClockState.RUNNING or (until_motion and self.motion[k] < s.motion))]
+            s is None or s.state == ClockState.RUNNING
+            or (until_motion and self.motion[k] < s.motion))]
         return min(live) if live else self.end
 
     @property

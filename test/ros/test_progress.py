@@ -15,44 +15,44 @@ from huygens_ros.ros.progress import (
     progress_line,
     shortfall,
 )
-from huygens_ros.sim.lockstep import DONE, NEVER, NO_END, RETIRED, RUNNING, Status
+from huygens_ros.sim.lockstep import NEVER, NO_END, ClockState, Status
 
 
-def status(state: int, *, kicks: int = 0, motion: int = 0, index: int = 0) -> Status:
+def status(state: ClockState, *, kicks: int = 0, motion: int = 0, index: int = 0) -> Status:
     return Status(index, NEVER, kicks, state, NO_END, motion, 0, (0, 0, 0))
 
 
 def test_a_clock_is_all_in_when_done_and_its_messages_are_taken() -> None:
     c = ClockProgress(3, counts_impacts=True)
     assert not c.done(0) and not c.all_in(0)
-    assert c.on_status(0, status(DONE, kicks=2, motion=1)) is None
+    assert c.on_status(0, status(ClockState.DONE, kicks=2, motion=1)) is None
     assert c.done(0) and not c.all_in(0)  # nothing of it taken yet
     c.on_motion(0, 5.0)
     c.on_impact(0)
     assert not c.all_in(0)  # one kick short
     c.on_impact(0)
     assert c.all_in(0)
-    before = status(DONE, kicks=2, motion=1)
+    before = status(ClockState.DONE, kicks=2, motion=1)
     c.on_status(1, before)
-    assert c.on_status(1, status(RUNNING)) is before
+    assert c.on_status(1, status(ClockState.RUNNING)) is before
     assert not c.done(1)
 
 
 def test_impacts_count_only_for_a_node_that_hears_them() -> None:
     gate = ClockProgress(2, counts_impacts=False)
-    gate.on_status(0, status(DONE, kicks=40, motion=1))
+    gate.on_status(0, status(ClockState.DONE, kicks=40, motion=1))
     gate.on_motion(0, 1.0)
     assert gate.all_in(0)
 
 
 def test_finished_when_every_clock_is_all_in_or_lost() -> None:
     c = ClockProgress(2, counts_impacts=False)
-    c.on_status(0, status(DONE, motion=1))
+    c.on_status(0, status(ClockState.DONE, motion=1))
     c.on_motion(0, 3.0)
     assert not c.finished()  # clock_2 has said nothing
     c.lose(1)
     assert c.finished()
-    c.on_status(0, status(DONE, motion=2))  # it announced one more motion message
+    c.on_status(0, status(ClockState.DONE, motion=2))  # it announced one more motion message
     assert not c.finished()
 
 
@@ -66,7 +66,7 @@ def test_watermark_is_the_least_of_the_clocks_still_going() -> None:
     c.lose(1)
     assert c.watermark(until_motion=False) == 7.0
     # A stopped clock whose announced motion is not all in holds back only the photogate.
-    c.on_status(0, status(RETIRED, motion=3))
+    c.on_status(0, status(ClockState.STOPPED, motion=3))
     assert c.watermark(until_motion=False) == 9.0
     assert c.watermark(until_motion=True) == 7.0
     c.on_motion(0, 7.5)
@@ -74,7 +74,7 @@ def test_watermark_is_the_least_of_the_clocks_still_going() -> None:
     c.on_motion(0, 8.0)
     assert c.watermark(until_motion=True) == 9.0
     # None going: the latest motion of all, lost or not.
-    c.on_status(2, status(DONE))
+    c.on_status(2, status(ClockState.DONE))
     assert c.watermark(until_motion=True) == 9.0 == c.end
 
 
