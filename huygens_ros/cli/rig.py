@@ -430,31 +430,34 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] in DELEGATED:
         # Their own parsers take every option, so argparse must not look at them here.
-        try:
-            return _delegate(argv[0], argv[1:])
-        except HuygensError as e:
-            print(f"huygens-rig {argv[0]}: error: {e}", file=sys.stderr)
-            return 1
-        except OSError as e:
-            print(f"huygens-rig {argv[0]}: error: {_os_error(e)}", file=sys.stderr)
-            return 1
+        command, rest = argv[0], argv[1:]
+        return _guarded(f"huygens-rig {command}", lambda: _delegate(command, rest))
     args = parser().parse_args(argv)
+    return _guarded("huygens-rig", lambda: _command(args))
+
+
+def _command(args: argparse.Namespace) -> int:
+    if args.command == "run":
+        return cmd_run(args)
+    if args.command == "play":
+        return cmd_play(args)
+    return _delegate(args.command, args.rest)
+
+
+def _guarded(prog: str, command: Callable[[], int]) -> int:
+    """Run a command; what a user can cause is one line and an exit code, not a traceback."""
     try:
-        if args.command == "run":
-            return cmd_run(args)
-        if args.command == "play":
-            return cmd_play(args)
-        return _delegate(args.command, args.rest)
+        return command()
     except (UsageError, ConfigError) as e:
-        print(f"huygens-rig: error: {e}", file=sys.stderr)
+        print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
     except HuygensError as e:
-        print(f"huygens-rig: error: {e}", file=sys.stderr)
+        print(f"{prog}: error: {e}", file=sys.stderr)
         return 1
     except OSError as e:
         # The last resort for what the file system refuses (a path too long, a directory
         # that cannot be read): one line naming the path.  Anything else still shows.
-        print(f"huygens-rig: error: {_os_error(e)}", file=sys.stderr)
+        print(f"{prog}: error: {_os_error(e)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130

@@ -43,7 +43,7 @@ from huygens_ros.nodes.common import (
     run_node,
     spin,
 )
-from huygens_ros.nodes.watch import Watcher, foreign, went_back
+from huygens_ros.nodes.watch import Watcher, foreign, parsed, went_back
 from huygens_ros.ros import cdr, convert, qos, topics
 from huygens_ros.ros.gate_status import GateStatus
 from huygens_ros.ros.peers import LOSS_TIMEOUT, Verdict
@@ -161,7 +161,7 @@ class AnalyzerNode(Node):
         if t_ns > self.latest_ns:
             self.latest_ns = t_ns
             self._moved = True
-        if self.bag is not None:
+        if self.bag is not None and not self.bag.closed:  # a failed bag said why, once
             self.bag.write(topic, t_ns, raw)
 
     def _lazy_publisher(self, topic: str, qos: object) -> None:
@@ -180,7 +180,7 @@ class AnalyzerNode(Node):
         if self.listeners.get(topic, 1):
             self.pubs[topic].publish(msg)
         self.counts[topic] = self.counts.get(topic, 0) + 1
-        if self.bag is not None:
+        if self.bag is not None and not self.bag.closed:
             self.bag.write(topic, t_ns, serialize_message(msg))
 
     # -- inputs -----------------------------------------------------------------------------
@@ -241,7 +241,9 @@ class AnalyzerNode(Node):
         self._write(topics.CLOCK, self.clock_ns, raw)
 
     def on_gate(self, raw: bytes) -> None:
-        self.gate = cdr.parse_gate_status(raw, len(self.names))
+        n = len(self.names)
+        self.gate = parsed(self, topics.PHOTOGATE_STATUS,
+                           lambda b: cdr.parse_gate_status(b, n), raw)
         self._moved = True
         self._write(topics.PHOTOGATE_STATUS, self.gate.mark_ns, raw)
         self.order.gate(self.gate.mark_ns / 1e9, self.gate.sent, done=self.gate.done)
@@ -251,7 +253,8 @@ class AnalyzerNode(Node):
         n = len(self.names)
 
         def cb(raw: bytes) -> None:
-            s = cdr.parse_status(raw, n)
+            s = parsed(self, topics.lockstep(self.names[k]), lambda b: cdr.parse_status(b, n),
+                       raw)
             self._heard(k, "a status of it arrived after the loss")
             before = self.clocks.on_status(k, s)
             self._write(topics.lockstep(self.names[k]), s.time, raw)
@@ -384,18 +387,24 @@ class AnalyzerNode(Node):
         text = json.dumps(summary, sort_keys=False)
         self._publish(topics.SUMMARY, convert.string_msg(text), convert.ns_ceil(self.clocks.end))
         pretty = json.dumps(summary, indent=2)
-        print(pretty, flush=True)
         write_summary(pretty, summary_paths(summary_file=self.summary_path, record=self.record))
+        try:
+            print(pretty, flush=True)
+        except OSError:
+            pass  # no one to read it (the terminal closed): it is in the bag and the files
         return summary
 
     def on_shutdown(self) -> None:
-        # Ctrl-C: what was analysed so far is still reported, and the bag is finalised.
-        if not self.reported:
-            self.finish(complete=False)
-        if self.bag is not None:
-            self.bag.close()
+        # Ctrl-C: what was analysed so far is still reported; the bag is finalised whatever
+        # the report meets on its way (a full disk, a closed terminal).
+        try:
+            if not self.reported:
+                self.finish(complete=False)
+        finally:
+            if self.bag is not None and not self.bag.closed:
+                self.bag.close()
             self.bag = None
-        self.taps.destroy()
+            self.taps.destroy()
 
 
 def _json_param(name: str, text: str) -> dict:

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from typing import TypeVar
 
 from rclpy.event_handler import QoSLivelinessChangedInfo
 from rclpy.node import Node
 from std_msgs.msg import String
 
+from huygens_ros.errors import ForeignMessageError
 from huygens_ros.ros import qos, topics
 from huygens_ros.ros.peers import SUSPECT, Identity, PeerWatch, Verdict, own_identity
 
@@ -99,6 +101,9 @@ class Watcher:
         self._subs.clear()
 
 
+T = TypeVar("T")
+
+
 def foreign(node: Node, topic: str, what: str) -> str:
     """One line naming the topic, what no node of this run can have sent, and who
     publishes there (the stranger among them)."""
@@ -107,6 +112,16 @@ def foreign(node: Node, topic: str, what: str) -> str:
     names = sorted("a node not yet named" if "_UNKNOWN_" in i.node_name else
                    f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
     return f"foreign message on {topic}: {what}; its publishers: {', '.join(names) or 'gone'}"
+
+
+def parsed(node: Node, topic: str, parse: Callable[[bytes], T], raw: bytes) -> T:
+    """`parse(raw)`, or a ForeignMessageError naming the topic: a message no node of this
+    run can have sent (a wrong length, a state no clock has) is a stranger's."""
+    try:
+        return parse(raw)
+    except ValueError as e:
+        what = f"not a message of this run ({e})"
+        raise ForeignMessageError(foreign(node, topic, what)) from None
 
 
 def went_back(name: str, stamp: int, last: int) -> str:

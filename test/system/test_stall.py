@@ -220,3 +220,21 @@ def test_a_stranger_on_the_crossings_topic_is_refused(rigs: StartRig, tmp_path: 
     (line,) = [ln for ln in rig.lines if "foreign message" in ln]
     assert "[analyzer]" in line and "/photogate/crossings" in line and "'gate_7'" in line
     assert ("/observer" in line or "a node not yet named" in line) and "Traceback" not in rig.text
+
+
+def test_a_malformed_status_is_refused_in_one_line(rigs: StartRig, tmp_path: Path) -> None:
+    from std_msgs.msg import Int64MultiArray
+
+    rig, obs = paced_run(rigs, tmp_path)
+    try:
+        pub = obs.node.create_publisher(Int64MultiArray, topics.PHOTOGATE_STATUS,
+                                        qos.status_qos(1.0))
+        wait_for(lambda: pub.get_subscription_count() >= 1, 20, "the analyzer to hear it")
+        pub.publish(Int64MultiArray(data=[0, 1]))  # no run's photogate sends two numbers
+        code = rig.wait(60)
+    finally:
+        obs.close()
+    assert code != 0
+    (line,) = [ln for ln in rig.lines if "foreign message" in ln]
+    assert "[analyzer]" in line and "/photogate/status" in line and "not a message" in line
+    assert "Traceback" not in rig.text
