@@ -20,7 +20,7 @@ from huygens_ros import __version__
 from huygens_ros.cli import args as cli_args
 from huygens_ros.cli.processes import Processes, describe
 from huygens_ros.errors import ConfigError, HuygensError, ParameterError
-from huygens_ros.ros import checks, config
+from huygens_ros.ros import clock_setup, config, parameters
 from huygens_ros.ros.env import VALID_DOMAINS, VALID_TEXT, DomainLease, ros_defaults
 from huygens_ros.sim import theory
 from huygens_ros.sim.params import ClockParams
@@ -112,8 +112,7 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict]:
     cores: dict[str, ClockParams] = {}
     for n, values in clocks.items():
         with _culprit(n):
-            cores[n] = config.clock_params(values)
-            checks.clock(values, cores[n], clocks=args.clocks)
+            cores[n] = clock_setup.check_clock(values, clocks=args.clocks)
     reference = cores[names[0]].period
     _check_periods(args.periods, reference)
     nodes: dict[str, dict[str, object]] = {}
@@ -127,12 +126,12 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict]:
     if args.seed is not None:
         gate["seed"] = args.seed
     with _culprit("photogate"):
-        checks.photogate(gate)
+        parameters.check(parameters.PHOTOGATE, gate)
     nodes["photogate"] = {**_typed(gate, config.PHOTOGATE_PARAMS), "clocks": args.clocks,
                           "with_analyzer": True}
     analyzer = _typed(config.node_params(cfg, "analyzer"), config.ANALYZER_PARAMS)
     with _culprit("analyzer"):
-        checks.analyzer(analyzer)
+        parameters.check(parameters.ANALYZER, analyzer)
     run_info = {
         "huygens_ros_version": __version__, "clocks": args.clocks, "periods": args.periods,
         "config": {**nodes, "analyzer": analyzer},
@@ -179,7 +178,7 @@ def predictions(c1: ClockParams, c2: ClockParams, values: dict[str, object]) -> 
     """
     omega = 0.5 * (c1.omega + c2.omega)
     eps = 0.5 * (c1.omega - c2.omega)
-    alpha = float(values.get("alpha", 7e-4))  # type: ignore[arg-type]
+    alpha = parameters.Values(parameters.CLOCK, values).number("alpha")
     out: dict[str, float] = {}
     # Far from the paper's regime (mu = 1e10, say) the formulas divide by zero: then
     # there is no prediction to compare with, which the summary shows by leaving it out.

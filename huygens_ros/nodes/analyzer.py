@@ -31,21 +31,20 @@ from std_msgs.msg import (
     String,
 )
 
-from huygens_ros.errors import ForeignMessageError, ParameterError
+from huygens_ros.errors import ForeignMessageError
 from huygens_ros.lab.analysis import Analyzer
 from huygens_ros.lab.sequencer import CROSSING, Sequencer
 from huygens_ros.nodes.common import (
     RawTaps,
     clock_names,
+    declare_parameters,
     flush_publishers,
-    param,
-    require,
     run_node,
     spin,
 )
 from huygens_ros.nodes.watch import Watcher, foreign, went_back
-from huygens_ros.ros import convert, topics
-from huygens_ros.ros.peers import LOSS_TIMEOUT, Verdict
+from huygens_ros.ros import convert, parameters, topics
+from huygens_ros.ros.peers import Verdict
 from huygens_ros.sim.lockstep import DONE, RETIRED, RUNNING, Status
 
 NOT_EXACT = 4  # exit code: the run ended, but it is not the exact model's (see "reason")
@@ -54,27 +53,23 @@ NOT_EXACT = 4  # exit code: the run ended, but it is not the exact model's (see 
 class AnalyzerNode(Node):
     def __init__(self) -> None:
         super().__init__("analyzer")
-        n = int(param(self, "clocks", 2))
-        require("clocks", n, n >= 2, "an integer >= 2")
+        values = declare_parameters(self, parameters.ANALYZER)
+        n = values.integer("clocks")
         self.names = clock_names(n)
-        self.window = int(param(self, "window", 1000))
-        require("window", self.window, 1 <= self.window <= 100000, "an integer in 1..100000")
-        self.record = str(param(self, "record", ""))
-        self.summary_path = str(param(self, "summary_file", ""))
-        self.with_photogate = bool(param(self, "with_photogate", True))
+        self.window = values.integer("window")
+        self.record = values.text("record")
+        self.summary_path = values.text("summary_file")
+        self.with_photogate = values.flag("with_photogate")
         # Live, a slow photogate must hold the clocks back; in playback its statuses are
         # only as dense as they were recorded, and the player is the only producer.
-        self.photogate_paces = bool(param(self, "photogate_paces", True))
-        lease = float(param(self, "peer_lease", 1.0))
-        loss_timeout = float(param(self, "loss_timeout", LOSS_TIMEOUT))
-        require("peer_lease", lease, lease > 0.0, "> 0 s")
-        require("loss_timeout", loss_timeout, loss_timeout > 0.0, "> 0 s")
-        self.lead = float(param(self, "flow_lead", 100.0))
-        self.run_info = str(param(self, "run_info", "{}"))
-        predictions = _json_param("predictions", str(param(self, "predictions", "{}")))
-        _json_param("run_info", self.run_info)
+        self.photogate_paces = values.flag("photogate_paces")
+        lease = values.number("peer_lease")
+        loss_timeout = values.number("loss_timeout")
+        self.lead = values.number("flow_lead")
+        self.run_info = values.text("run_info")
+        predictions = parameters.json_object(values.text("predictions")) or {}
         # Playback: the messages the player will send, topic by topic ({} when live).
-        self.expect = _json_param("expect_counts", str(param(self, "expect_counts", "{}")))
+        self.expect = parameters.json_object(values.text("expect_counts")) or {}
         # In playback the bag's /rig/events say who was lost, where: the player's writers
         # are not the clocks, and their silence means nothing.
         self.playback = bool(self.expect)
@@ -424,16 +419,6 @@ class AnalyzerNode(Node):
             self.bag.close()
             self.bag = None
         self.taps.destroy()
-
-
-def _json_param(name: str, text: str) -> dict:
-    try:
-        value = json.loads(text)
-    except ValueError:
-        value = None
-    if not isinstance(value, dict):
-        raise ParameterError(name, text[:60], "a JSON object")
-    return value
 
 
 def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -10,87 +9,43 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, Header, Int64, Int64MultiArray
 
-from huygens_ros.errors import ForeignMessageError, ParameterError
+from huygens_ros.errors import ForeignMessageError
 from huygens_ros.nodes.common import (
     clock_names,
+    declare_parameters,
     flush_publishers,
     index_of,
-    param,
-    require,
     run_node,
     spin,
 )
 from huygens_ros.nodes.watch import Watcher, foreign, publish_identity, went_back
-from huygens_ros.ros import convert, topics
-from huygens_ros.ros.peers import LOSS_TIMEOUT
-from huygens_ros.sim.lockstep import DONE, ClockProcess, check_delays
-from huygens_ros.sim.params import SOUND_SPEED_ALUMINIUM, ClockParams
+from huygens_ros.ros import convert, parameters, topics
+from huygens_ros.ros.clock_setup import clock_setup
+from huygens_ros.sim.lockstep import DONE, ClockProcess
 from huygens_ros.sim.pendulum import INF
 
 
 class ClockNode(Node):
     def __init__(self) -> None:
         super().__init__("clock")
-        n = int(param(self, "clocks", 2))
-        require("clocks", n, n >= 2, "an integer >= 2")
+        values = declare_parameters(self, parameters.CLOCK)
+        n = values.integer("clocks")
+        setup = clock_setup(values, index=index_of(self.get_name(), n))
         self.names = clock_names(n)
-        self.me = index_of(self.get_name(), n)
-        amplitude = float(param(self, "amplitude", 0.0))
-        self.params = ClockParams(
-            omega=param(self, "omega", 4.48799),
-            mu=param(self, "mu", 2.54e-3),
-            h=param(self, "h", 0.032),
-            initial_phase=param(self, "initial_phase", 0.0),
-            amplitude=amplitude if amplitude > 0.0 else None,
-            noise=param(self, "noise", 0.0),
-            stop_at_period=param(self, "stop_at_period", 0),
-            stop_mode=param(self, "stop_mode", "hold"),
-        )
-        alpha = float(param(self, "alpha", 7e-4))
-        coupling = list(param(self, "coupling", [0.0]))
-        positions = list(param(self, "positions", [0.0]))
-        sound = float(param(self, "sound_speed", SOUND_SPEED_ALUMINIUM))
-        seed = int(param(self, "seed", 0))
-        self.periods = int(param(self, "periods", 0))
-        reference = float(param(self, "reference_period", 0.0))
-        self.rate = float(param(self, "rate", 0.0))
-        self.lead = float(param(self, "flow_lead", 100.0))
-        lease = float(param(self, "peer_lease", 1.0))
-        loss_timeout = float(param(self, "loss_timeout", LOSS_TIMEOUT))
-        self.startup_timeout = float(param(self, "startup_timeout", 30.0))
-        self.quiet = float(param(self, "quiet_time", 0.002))
-        implicit = bool(param(self, "impact_promises", True))
-        motion_every = int(param(self, "motion_every", 8))
-        require("motion_every", motion_every, motion_every >= 1, "an integer >= 1 (kicks)")
-        with_photogate = bool(param(self, "with_photogate", False))
-        with_analyzer = bool(param(self, "with_analyzer", False))
-
-        require("alpha", alpha, math.isfinite(alpha), "a finite number")
-        require("seed", seed, seed >= 0, "an integer >= 0")
-        require("periods", self.periods, self.periods >= 0, "an integer >= 0 (0 = run on)")
-        require("rate", self.rate, self.rate >= 0.0, ">= 0 (0 = as fast as possible)")
-        require("peer_lease", lease, lease > 0.0, "> 0 s")
-        require("loss_timeout", loss_timeout, loss_timeout > 0.0, "> 0 s")
-        require("quiet_time", self.quiet, 0.0 < self.quiet <= 1.0, "in (0, 1] s")
-        require("sound_speed", sound, sound > 0.0, "> 0 m/s")
-        if coupling != [0.0]:
-            if len(coupling) != n * n or not all(math.isfinite(a) for a in coupling):
-                raise ParameterError("coupling", coupling, f"{n * n} finite numbers (row-major)")
-            row = coupling[self.me * n : (self.me + 1) * n]
-        else:
-            row = [0.0 if j == self.me else alpha for j in range(n)]
-        if positions == [0.0]:
-            positions = [0.0] * n
-        if len(positions) != n or not all(math.isfinite(x) for x in positions):
-            raise ParameterError("positions", positions, f"{n} finite positions on the wall (m)")
-        delay = [[abs(a - b) / sound for b in positions] for a in positions]
-        check_delays(delay)
-        if self.periods and reference <= 0.0:
-            reference = self.params.period if self.me == 0 else 0.0
+        self.me = setup.index
+        self.params = setup.core
+        self.periods = setup.periods
+        self.rate = setup.rate
+        self.lead = setup.flow_lead
+        self.startup_timeout = setup.startup_timeout
+        self.quiet = setup.quiet_time
+        lease, loss_timeout = setup.peer_lease, setup.loss_timeout
+        with_photogate, with_analyzer = setup.with_photogate, setup.with_analyzer
         self.proc = ClockProcess(
-            self.me, n, self.params, alpha=row, delay=delay[self.me], seed=seed,
-            periods=self.periods, reference_period=reference, motion_every=motion_every,
-            wall_delay=delay if implicit else None,
+            self.me, n, self.params, alpha=setup.alpha, delay=setup.delay[self.me],
+            seed=setup.seed, periods=self.periods, reference_period=setup.reference_period,
+            motion_every=setup.motion_every,
+            wall_delay=setup.delay if setup.impact_promises else None,
         )
 
         me = self.names[self.me]

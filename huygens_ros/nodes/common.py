@@ -1,4 +1,4 @@
-"""What every huygens_ros node shares: parameter checks, the spin loop, clean exit."""
+"""What every huygens_ros node shares: parameter declaration, the spin loop, clean exit."""
 
 from __future__ import annotations
 
@@ -9,16 +9,32 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import rclpy
-from rclpy.exceptions import ParameterException
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+)
+from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from huygens_ros.errors import HuygensError, ParameterError
+from huygens_ros.ros import parameters
 from huygens_ros.ros.env import ros_defaults
+from huygens_ros.ros.parameters import Kind, Param, Values
+
+INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
+_ROS_TYPES: dict[Kind, int] = {
+    "bool": ParameterType.PARAMETER_BOOL, "integer": ParameterType.PARAMETER_INTEGER,
+    "double": ParameterType.PARAMETER_DOUBLE, "string": ParameterType.PARAMETER_STRING,
+    "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
+    "string_array": ParameterType.PARAMETER_STRING_ARRAY,
+}
 
 
 def clock_names(n: int) -> list[str]:
@@ -33,13 +49,57 @@ def index_of(name: str, n: int) -> int:
     return int(num) - 1
 
 
-def param(node: Node, name: str, default: object) -> object:
-    """Declare a typed parameter and return its value."""
-    return node.declare_parameter(name, default).value
+def descriptor(p: Param) -> ParameterDescriptor:
+    """What `ros2 param describe` tells of a parameter: its meaning, type, range, and that
+    it is read once (read-only)."""
+    d = ParameterDescriptor(
+        name=p.name, type=_ROS_TYPES[p.kind], description=_description(p), read_only=True)
+    r = p.range
+    if r is not None and r.closed and p.kind == "integer":
+        d.integer_range = [IntegerRange(
+            from_value=INT64_MIN if r.lo is None else int(r.lo),
+            to_value=INT64_MAX if r.hi is None else int(r.hi), step=0)]
+    elif r is not None and r.closed and p.kind == "double":
+        d.floating_point_range = [FloatingPointRange(
+            from_value=-math.inf if r.lo is None else r.lo,
+            to_value=math.inf if r.hi is None else r.hi, step=0.0)]
+    ranged = bool(d.integer_range or d.floating_point_range)
+    rule = "" if p.kind == "bool" or (ranged and not p.note) else p.rule
+    d.additional_constraints = "; ".join(t for t in (rule, p.constraint) if t)
+    return d
 
 
-def require(name: str, value: float, ok: bool, valid: str) -> None:
-    if not ok or (isinstance(value, float) and math.isnan(value)):
+def _description(p: Param) -> str:
+    unit = f" [{p.unit}]" if p.unit else ""
+    return p.meaning + unit + (" (set by huygens-rig)" if p.launcher else "")
+
+
+def declare_parameters(node: Node, table: Sequence[Param]) -> Values:
+    """Declare every parameter of the node's table with its descriptor and return their
+    values, each checked by the table's rule (a ParameterError names the first bad one)."""
+    values: dict[str, object] = {}
+    for p in table:
+        if p.rclpy:  # rclpy declared it already
+            values[p.name] = node.get_parameter(p.name).value
+        else:
+            values[p.name] = _declare(node, p)
+    return parameters.check(table, values)
+
+
+def _declare(node: Node, p: Param) -> object:
+    try:
+        return node.declare_parameter(p.name, p.default_value, descriptor(p)).value
+    except InvalidParameterValueException:
+        # The descriptor's range refused the value: say why as the table does (its rule
+        # is at least as strict as the range, so check_value raises).
+        loose = ParameterDescriptor(name=p.name, type=_ROS_TYPES[p.kind], read_only=True)
+        parameters.check_value(p, node.declare_parameter(p.name, p.default_value, loose).value)
+        raise
+
+
+def require(name: str, value: object, ok: bool, valid: str) -> None:
+    """A rule no parameter table can hold (one that needs the bag, say)."""
+    if not ok:
         raise ParameterError(name, value, valid)
 
 

@@ -17,10 +17,15 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Header, Int64MultiArray, String
 
-from huygens_ros.nodes.common import clock_names, flush_publishers, param, require, run_node, spin
+from huygens_ros.nodes.common import (
+    clock_names,
+    declare_parameters,
+    flush_publishers,
+    run_node,
+    spin,
+)
 from huygens_ros.nodes.watch import Watcher
-from huygens_ros.ros import convert, topics
-from huygens_ros.ros.peers import LOSS_TIMEOUT
+from huygens_ros.ros import convert, parameters, topics
 from huygens_ros.sim.lockstep import DONE, RUNNING, Status
 from huygens_ros.sim.motion import rising_crossings
 
@@ -30,22 +35,16 @@ RUNNING_GATE, DONE_GATE = 0, 2
 class PhotogateNode(Node):
     def __init__(self) -> None:
         super().__init__("photogate")
-        n = int(param(self, "clocks", 2))
-        require("clocks", n, n >= 2, "an integer >= 2")
-        self.gate = float(param(self, "gate", 0.0))
-        self.sigma = float(param(self, "timing_uncertainty", 1e-3))
-        self.resolution = float(param(self, "resolution", 0.0))
-        seed = int(param(self, "seed", 0))
-        lease = float(param(self, "peer_lease", 1.0))
-        loss_timeout = float(param(self, "loss_timeout", LOSS_TIMEOUT))
-        self.with_analyzer = bool(param(self, "with_analyzer", False))
-        self.startup_timeout = float(param(self, "startup_timeout", 30.0))
-        require("gate", self.gate, math.isfinite(self.gate), "a finite position (normalised q)")
-        require("timing_uncertainty", self.sigma, self.sigma >= 0.0, ">= 0 s (0 = exact times)")
-        require("resolution", self.resolution, self.resolution >= 0.0, ">= 0 s (0 = none)")
-        require("seed", seed, seed >= 0, "an integer >= 0")
-        require("peer_lease", lease, lease > 0.0, "> 0 s")
-        require("loss_timeout", loss_timeout, loss_timeout > 0.0, "> 0 s")
+        values = declare_parameters(self, parameters.PHOTOGATE)
+        n = values.integer("clocks")
+        self.gate = values.number("gate")
+        self.sigma = values.number("timing_uncertainty")
+        self.resolution = values.number("resolution")
+        seed = values.integer("seed")
+        lease = values.number("peer_lease")
+        loss_timeout = values.number("loss_timeout")
+        self.with_analyzer = values.flag("with_analyzer")
+        self.startup_timeout = values.number("startup_timeout")
         self.names = clock_names(n)
         # One stream per gate, so a clock's timestamps never depend on the other's traffic.
         self.rngs = [np.random.default_rng([seed, k, 0x6A7E]) for k in range(n)]

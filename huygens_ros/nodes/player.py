@@ -10,7 +10,6 @@ however fast it plays.
 from __future__ import annotations
 
 import importlib
-import math
 import time
 
 from rclpy.duration import Duration
@@ -25,8 +24,14 @@ from rclpy.qos import (
 from std_msgs.msg import Int64
 
 from huygens_ros.bag.reader import open_bag
-from huygens_ros.nodes.common import flush_publishers, param, require, run_node, spin
-from huygens_ros.ros import topics
+from huygens_ros.nodes.common import (
+    declare_parameters,
+    flush_publishers,
+    require,
+    run_node,
+    spin,
+)
+from huygens_ros.ros import parameters, topics
 from huygens_ros.sim.pendulum import INF
 
 _POLICIES = {
@@ -66,17 +71,15 @@ def msg_class(msgtype: str) -> type:
 class PlayerNode(Node):
     def __init__(self) -> None:
         super().__init__("player")
-        self.bag = open_bag(str(param(self, "bag", "")))
-        self.rate = float(param(self, "rate", 0.0))
-        offset = float(param(self, "start_offset", 0.0))
-        wanted = [t for t in param(self, "topics", [""]) if t]
-        self.loop = bool(param(self, "loop", False))
-        self.with_analyzer = bool(param(self, "with_analyzer", False))
-        self.lead = float(param(self, "flow_lead", 100.0))
-        self.startup_timeout = float(param(self, "startup_timeout", 30.0))
-        require("rate", self.rate, self.rate >= 0.0 and math.isfinite(self.rate),
-                ">= 0 (0 = as fast as possible)")
-        require("start_offset", offset, offset >= 0.0, ">= 0 s")
+        values = declare_parameters(self, parameters.PLAYER)
+        self.bag = open_bag(values.text("bag"))
+        self.rate = values.number("rate")
+        offset = values.number("start_offset")
+        wanted = [t for t in values.texts("topics") if t]
+        self.loop = values.flag("loop")
+        self.with_analyzer = values.flag("with_analyzer")
+        self.lead = values.number("flow_lead")
+        self.startup_timeout = values.number("startup_timeout")
         unknown = [t for t in wanted if t not in self.bag.topics]
         require("topics", unknown, not unknown,
                 f"topics of the bag ({', '.join(self.bag.topics)})")

@@ -1,47 +1,31 @@
 """ROS 2 parameter files for the rig: read as its nodes read them, checked, merged, written.
 
 Reading is param_file's (rcl's own rules); here is the rig's side: which sections reach
-which of its nodes (all in namespace /), which parameters each node declares and with
-what type, and the ranges a run can use (check_run), so that a bad file is refused with one
-line before any node starts.
+which of its nodes (all in namespace /), which parameters a file may set for each node
+and with what type, and the run's check (check_run: the same rules the nodes apply, from
+parameters.py and clock_setup.py), so that a bad file is refused with one line before any
+node starts.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from pathlib import Path
+from types import TracebackType
+from typing import Literal
 
 from huygens_ros.errors import ConfigError, ParameterError
-from huygens_ros.ros import param_file
-from huygens_ros.sim.params import (
-    PAPER_H,
-    PAPER_MU,
-    PAPER_OMEGA,
-    SOUND_SPEED_ALUMINIUM,
-    STOP_MODES,
-    ClockParams,
-)
+from huygens_ros.ros import clock_setup, param_file, parameters
+from huygens_ros.sim.params import ClockParams
 
 WILDCARD = "/**"
 NODES = ("photogate", "analyzer", "player")
 
-# The parameters each node declares, with the type ROS will insist on (list: doubles).
-CLOCK_PARAMS = {
-    "omega": float, "mu": float, "h": float, "alpha": float, "initial_phase": float,
-    "amplitude": float, "noise": float, "seed": int, "stop_at_period": int, "stop_mode": str,
-    "coupling": list, "positions": list, "sound_speed": float, "peer_lease": float,
-    "flow_lead": float, "startup_timeout": float, "use_sim_time": bool, "motion_every": int,
-    "quiet_time": float, "impact_promises": bool, "loss_timeout": float,
-}
-PHOTOGATE_PARAMS = {
-    "gate": float, "timing_uncertainty": float, "resolution": float, "seed": int,
-    "peer_lease": float, "startup_timeout": float, "use_sim_time": bool, "loss_timeout": float,
-}
-ANALYZER_PARAMS = {
-    "window": int, "peer_lease": float, "flow_lead": float, "use_sim_time": bool,
-    "loss_timeout": float,
-}
+# What a parameter file may set for each node, with the type ROS will insist on (list:
+# doubles); the launcher sets the rest (see parameters.py).
+CLOCK_PARAMS = parameters.config_types(parameters.CLOCK)
+PHOTOGATE_PARAMS = parameters.config_types(parameters.PHOTOGATE)
+ANALYZER_PARAMS = parameters.config_types(parameters.ANALYZER)
 
 
 class Config(dict[str, dict[str, object]]):
@@ -146,36 +130,16 @@ def node_params(cfg: Mapping[str, Mapping[str, object]], node: str) -> dict[str,
 
 
 def clock_params(values: Mapping[str, object]) -> ClockParams:
-    """Validate a clock's section with the core's own checks (same errors as the node)."""
-    try:
-        amp = float(values.get("amplitude", 0.0))  # type: ignore[arg-type]
-        if not amp >= 0.0 or math.isinf(amp):  # NaN fails >= too
-            raise ParameterError("amplitude", amp, ">= 0 (0 = the limit cycle v_f)")
-        return ClockParams(
-            omega=float(values.get("omega", PAPER_OMEGA)),  # type: ignore[arg-type]
-            mu=float(values.get("mu", PAPER_MU)),  # type: ignore[arg-type]
-            h=float(values.get("h", PAPER_H)),  # type: ignore[arg-type]
-            initial_phase=float(values.get("initial_phase", 0.0)),  # type: ignore[arg-type]
-            amplitude=amp if amp > 0.0 else None,
-            noise=float(values.get("noise", 0.0)),  # type: ignore[arg-type]
-            stop_at_period=int(values.get("stop_at_period", 0)),  # type: ignore[arg-type]
-            stop_mode=str(values.get("stop_mode", "hold")),
-        )
-    except ParameterError:
-        raise
-    except (TypeError, ValueError, OverflowError) as e:
-        raise ConfigError(f"clock parameters: {e}") from None
+    """A clock's core parameters from its section, each value checked by its table's rule
+    (the node's own errors); a value of the wrong type is a ConfigError."""
+    typed = {name: _typed(f"clock parameters: '{name}'", value, CLOCK_PARAMS.get(name))
+             for name, value in values.items()}
+    return clock_setup.core_params(parameters.check(parameters.CLOCK, typed))
 
 
 def write(path: Path, params: dict[str, dict[str, object]]) -> None:
     """A ROS 2 parameter file for the run that rcl reads back as exactly these values."""
     param_file.write(path, params)
-
-
-def finite(name: str, value: float) -> float:
-    if not math.isfinite(value):
-        raise ParameterError(name, value, "a finite number")
-    return value
 
 
 # -- the run's ranges -------------------------------------------------------------------------
@@ -186,18 +150,15 @@ def check_run(cfg: Mapping[str, Mapping[str, object]], clocks: int) -> dict[str,
     the node's parameter ('clock_1.alpha') and what is valid.  `cfg` is load()'s result
     (or any {section: parameters} with the declared types).
     """
-    _all_finite(cfg)
     cores: dict[str, ClockParams] = {}
     for k in range(clocks):
         node = f"clock_{k + 1}"
-        values = node_params(cfg, node)
         with _named(cfg, node):
-            cores[node] = clock_params(values)
-            _check_clock(values, cores[node], clocks)
+            cores[node] = clock_setup.check_clock(node_params(cfg, node), clocks=clocks)
     with _named(cfg, "photogate"):
-        _check_photogate(node_params(cfg, "photogate"))
+        parameters.check(parameters.PHOTOGATE, node_params(cfg, "photogate"))
     with _named(cfg, "analyzer"):
-        _check_analyzer(node_params(cfg, "analyzer"))
+        parameters.check(parameters.ANALYZER, node_params(cfg, "analyzer"))
     return cores
 
 
@@ -211,7 +172,8 @@ class _named:
     def __enter__(self) -> None:
         return None
 
-    def __exit__(self, kind: type | None, e: BaseException | None, tb: object) -> bool:
+    def __exit__(self, kind: type[BaseException] | None, e: BaseException | None,
+                 tb: TracebackType | None) -> Literal[False]:
         if not isinstance(e, ParameterError):
             return False
         raise ConfigError(f"{_where(self.cfg, self.node, e.name)}'{self.node}.{e.name}' = "
@@ -229,86 +191,3 @@ def _where(cfg: Mapping[str, Mapping[str, object]], node: str, name: str) -> str
     if not source:
         return ""
     return f"config file {source} line {line}: " if line else f"config file {source}: "
-
-
-def _all_finite(cfg: Mapping[str, Mapping[str, object]]) -> None:
-    source = getattr(cfg, "source", "")
-    lines = getattr(cfg, "lines", {})
-    for key, values in cfg.items():
-        for name, value in values.items():
-            items = value if isinstance(value, list) else [value]
-            if any(isinstance(v, float) and not math.isfinite(v) for v in items):
-                line = lines.get((key, name))
-                where = f"config file {source} line {line}: " if source and line else ""
-                raise ConfigError(f"{where}'{key}.{name}' = {value!r} is invalid: must be "
-                                  "finite (no NaN or inf)")
-
-
-def _require(name: str, value: object, ok: bool, valid: str) -> None:
-    if not ok:
-        raise ParameterError(name, value, valid)
-
-
-def _positive(values: Mapping[str, object], name: str, default: float, unit: str) -> None:
-    value = float(values.get(name, default))  # type: ignore[arg-type]
-    _require(name, value, value > 0.0, f"> 0{unit}")
-
-
-def _check_clock(values: Mapping[str, object], core: ClockParams, n: int) -> None:
-    # The clock must be able to swing.  Each turning point costs the swing 2*mu/omega of
-    # velocity, so a cycle from one kick to the next costs 4*mu/omega; the kick restores
-    # it only while v_f - 4*mu/omega = h^2*omega/(8*mu) - 2*mu/omega > 0, i.e.
-    # mu < h*omega/4 (else the pendulum stops before its first kick and the paper's theory,
-    # which divides by mu and by that velocity, has no answer).  mu = 0 has no limit cycle.
-    limit = core.h * core.omega / 4.0
-    _require("mu", core.mu, 0.0 < core.mu < limit,
-             f"> 0 and < h*omega/4 = {limit:.6g} (else the clock cannot keep swinging)")
-    if core.amplitude is not None:
-        # The same loss: a smaller start stops before the first kick.
-        loss = 4.0 * core.mu / core.omega
-        _require("amplitude", core.amplitude, core.amplitude > loss,
-                 f"0 (the limit cycle v_f) or > 4*mu/omega = {loss:.6g}, what one swing "
-                 "loses to friction")
-    _require("stop_mode", core.stop_mode, core.stop_mode in STOP_MODES,
-             f"one of {', '.join(STOP_MODES)}")
-    seed = int(values.get("seed", 0))  # type: ignore[call-overload]
-    _require("seed", seed, seed >= 0, "an integer >= 0")
-    every = int(values.get("motion_every", 8))  # type: ignore[call-overload]
-    _require("motion_every", every, every >= 1, "an integer >= 1 (kicks)")
-    _positive(values, "sound_speed", SOUND_SPEED_ALUMINIUM, " m/s")
-    for name, default in (("peer_lease", 1.0), ("flow_lead", 100.0), ("startup_timeout", 30.0)):
-        _positive(values, name, default, " s")
-    quiet = float(values.get("quiet_time", 0.002))  # type: ignore[arg-type]
-    _require("quiet_time", quiet, 0.0 < quiet <= 1.0, "in (0, 1] s")
-    _check_wall(values, n)
-
-
-def _check_wall(values: Mapping[str, object], n: int) -> None:
-    coupling = list(values.get("coupling", [0.0]))  # type: ignore[call-overload]
-    if coupling != [0.0]:  # the node's "unset": alpha between every pair
-        _require("coupling", coupling, len(coupling) == n * n,
-                 f"{n * n} numbers: the {n} x {n} matrix row by row (or [0.0] for alpha)")
-        diagonal = [coupling[i * n + i] for i in range(n)]
-        _require("coupling", coupling, not any(diagonal),
-                 "zero on the diagonal (a clock does not knock itself)")
-    positions = list(values.get("positions", [0.0]))  # type: ignore[call-overload]
-    if positions != [0.0]:
-        _require("positions", positions, len(positions) == n,
-                 f"{n} positions on the wall (m), one per clock (or [0.0] for all at 0)")
-
-
-def _check_photogate(values: Mapping[str, object]) -> None:
-    for name, default in (("timing_uncertainty", 1e-3), ("resolution", 0.0)):
-        value = float(values.get(name, default))  # type: ignore[arg-type]
-        _require(name, value, value >= 0.0, ">= 0 s (0 = none)")
-    seed = int(values.get("seed", 0))  # type: ignore[call-overload]
-    _require("seed", seed, seed >= 0, "an integer >= 0")
-    for name, default in (("peer_lease", 1.0), ("startup_timeout", 30.0)):
-        _positive(values, name, default, " s")
-
-
-def _check_analyzer(values: Mapping[str, object]) -> None:
-    window = int(values.get("window", 1000))  # type: ignore[call-overload]
-    _require("window", window, 1 <= window <= 100000, "an integer in 1..100000")
-    for name, default in (("peer_lease", 1.0), ("flow_lead", 100.0)):
-        _positive(values, name, default, " s")
