@@ -1,10 +1,11 @@
 """A clock node's parameters made into what its lockstep process needs, checked as a whole.
 
 The table (parameters.CLOCK) checks each value alone; here are the rules across values
-(friction against the kick, the coupling matrix's shape, travel times, a start that
-swings) and the assembly: the core's ClockParams, this clock's row of the coupling, the
-wall's delays, the run's reference period.  The launcher runs check_clock on every
-clock's section before anything starts; the node runs clock_setup.  Pure: no rclpy.
+(friction against the kick, a start that reaches its first kick, the coupling matrix's
+shape, travel times) and the assembly: the core's ClockParams, this clock's row of the
+coupling, the wall's delays, the run's reference period.  The launcher runs check_clock
+on every clock's section before anything starts; the node runs clock_setup.  Pure: no
+rclpy.
 """
 
 from __future__ import annotations
@@ -12,14 +13,11 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-import numpy as np
-
-from huygens_ros.errors import ParameterError, SimulationError
+from huygens_ros.errors import ParameterError
 from huygens_ros.ros import parameters
 from huygens_ros.ros.parameters import Values
 from huygens_ros.sim.lockstep import check_delays
 from huygens_ros.sim.params import ClockParams
-from huygens_ros.sim.pendulum import INF, Pendulum
 
 UNSET = [0.0]  # coupling / positions: a double array cannot be declared empty
 
@@ -81,6 +79,8 @@ def _require(name: str, value: object, ok: bool, valid: str) -> None:
 
 
 def _check_swing(values: Values) -> None:
+    """The clock reaches its first kick and keeps kicking (else it would hold every other
+    clock of the lockstep at t = 0 for ever); test_parameters checks the simulation agrees."""
     # Each turning point costs the swing 2*mu/omega of velocity, so a cycle from one kick
     # to the next costs 4*mu/omega; the kick restores it only while v_f - 4*mu/omega =
     # h^2*omega/(8*mu) - 2*mu/omega > 0, i.e. mu < h*omega/4 (else the pendulum stops
@@ -112,19 +112,6 @@ def _check_wall(values: Values, n: int) -> None:
     check_delays(wall_delays(values, n))
 
 
-def _check_first_kick(core: ClockParams) -> None:
-    """The clock, left to itself, reaches its first kick: one that never does would hold
-    every other clock of the lockstep at t = 0 for ever."""
-    try:
-        pendulum = Pendulum(core, rng=np.random.default_rng(0))
-    except SimulationError as e:
-        raise ParameterError("initial_phase", core.initial_phase,
-                             f"a swinging start ({e})") from None
-    if pendulum.next_kick_time() == INF:
-        raise ParameterError("mu", core.mu, f"small enough that the kick (h = {core.h:g}) "
-                             "keeps the pendulum swinging: with this friction it never kicks")
-
-
 def check_clock(given: Mapping[str, object], *, clocks: int) -> ClockParams:
     """Every rule a clock of a run of `clocks` clocks obeys; returns its core parameters.
 
@@ -135,7 +122,6 @@ def check_clock(given: Mapping[str, object], *, clocks: int) -> ClockParams:
     _check_swing(values)
     core = core_params(values)
     _check_wall(values, clocks)
-    _check_first_kick(core)
     return core
 
 

@@ -223,9 +223,9 @@ ANALYZER: tuple[Param, ...] = (
     Param("window", "integer", 1000, "periods in the sliding window of the locking test",
           range=Range(1, 100000)),
     Param("record", "string", "", "record an MCAP bag into this new directory",
-          note="'' = none", valid="a path", launcher=True),
+          note='"" = none', valid="a path", launcher=True),
     Param("summary_file", "string", "", "also write the summary here", valid="a path",
-          note="'' = none", launcher=True),
+          note='"" = none', launcher=True),
     Param("with_photogate", "bool", True, "a photogate takes part: pair its crossings",
           launcher=True),
     Param("photogate_paces", "bool", True, "the photogate's progress holds the clocks back "
@@ -249,7 +249,7 @@ PLAYER: tuple[Param, ...] = (
           note="0 = as fast as possible", launcher=True),
     Param("start_offset", "double", 0.0, "skip this much simulated time", unit="s",
           range=NON_NEGATIVE, launcher=True),
-    Param("topics", "string_array", ("",), "only these topics", note="[''] = all",
+    Param("topics", "string_array", ("",), "only these topics", note='[""] = all',
           valid="topics of the bag", launcher=True),
     Param("loop", "bool", False, "play again from the start, for ever", launcher=True),
     replace(WITH_ANALYZER, meaning="an analyzer listens: wait for it, follow its acks, "
@@ -375,7 +375,7 @@ def _default_text(p: Param) -> str:
     if isinstance(d, bool):
         text = "true" if d else "false"
     elif isinstance(d, tuple):
-        text = "[" + ", ".join(repr(x) for x in d) + "]"
+        text = json.dumps(list(d))
     elif isinstance(d, str):
         text = json.dumps(d)
     else:
