@@ -10,6 +10,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
 
 import rclpy
 from rcl_interfaces.msg import (
@@ -242,7 +243,10 @@ def flush_publishers(publishers, seconds: float = 3.0) -> None:  # noqa: ANN001
             return
 
 
-def run_node(factory: Callable[[], Node], loop: Callable[[Node, object], int]) -> None:
+N = TypeVar("N", bound=Node)
+
+
+def run_node(factory: Callable[[], N], loop: Callable[[N, Any], int]) -> None:
     """`ros2 run` entry: build the node, run its loop, exit with its code; Ctrl-C is clean.
 
     Errors a user can cause (bad parameters) end the process with one line and code 2.

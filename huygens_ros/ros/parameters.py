@@ -15,7 +15,7 @@ import json
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Any, Literal
 
 from huygens_ros.errors import ParameterError
 from huygens_ros.ros.peers import LOSS_TIMEOUT
@@ -116,8 +116,9 @@ def _range_text(p: Param) -> str:
     return f"{'<' if r.hi_open else '<='} {hi}{unit}"
 
 
-def json_object(text: str) -> dict[str, object] | None:
-    """The JSON object a string parameter holds, or None if it holds none."""
+def json_object(text: str) -> dict[str, Any] | None:
+    """The JSON object a string parameter holds, or None if it holds none (its values are
+    whatever the JSON holds: an untyped boundary)."""
     try:
         value = json.loads(text)
     except ValueError:
