@@ -65,6 +65,19 @@ def test_the_config_type_tables_are_the_tables_without_the_launchers() -> None:
         assert by_name(ANALYZER)[name].launcher and name not in config.ANALYZER_PARAMS
 
 
+def test_a_file_may_set_what_it_could_before() -> None:
+    assert set(config.CLOCK_PARAMS) == {
+        "omega", "mu", "h", "alpha", "initial_phase", "amplitude", "noise", "seed",
+        "stop_at_period", "stop_mode", "coupling", "positions", "sound_speed", "peer_lease",
+        "flow_lead", "startup_timeout", "use_sim_time", "motion_every", "quiet_time",
+        "impact_promises", "loss_timeout"}
+    assert set(config.PHOTOGATE_PARAMS) == {
+        "gate", "timing_uncertainty", "resolution", "seed", "peer_lease", "startup_timeout",
+        "use_sim_time", "loss_timeout"}
+    assert set(config.ANALYZER_PARAMS) == {
+        "window", "peer_lease", "flow_lead", "use_sim_time", "loss_timeout"}
+
+
 def test_shared_parameters_are_one_definition() -> None:
     for name in ("peer_lease", "loss_timeout", "startup_timeout"):
         found = {by_name(t)[name] for t in TABLES.values() if name in by_name(t)}
@@ -191,6 +204,38 @@ def test_what_the_rule_takes_the_simulation_kicks(mu: float, amplitude: float,
     except SimulationError:
         pass
     assert kicks == (20 if taken else 0), (given, kicks)
+
+
+# -- where the launcher and the nodes disagreed, both now refuse ----------------------------
+@pytest.mark.parametrize(("node", "body", "says"), [
+    ("clock_1", "loss_timeout: 0.0", "> 0 s"),  # the node refused it, the launcher did not
+    ("photogate", "loss_timeout: -1.0", "> 0 s"),
+    ("analyzer", "loss_timeout: 0.0", "> 0 s"),
+])
+def test_the_launcher_refuses_what_the_node_refuses(tmp_path: Path, node: str, body: str,
+                                                    says: str) -> None:
+    from huygens_ros.errors import ConfigError
+
+    path = tmp_path / "c.yaml"
+    path.write_text(f"{node}:\n  ros__parameters:\n    {body}\n")
+    with pytest.raises(ConfigError) as e:
+        config.load(path, 2)
+    assert f"'{node}.{body.split(':')[0]}'" in str(e.value) and says in str(e.value)
+    assert "line 3" in str(e.value)
+
+
+@pytest.mark.parametrize(("given", "name"), [
+    ({"mu": 0.0, "amplitude": 1.0}, "mu"),  # the launcher refused these, the node ran them
+    ({"coupling": [1e-3, 1e-3, 1e-3, 0.0]}, "coupling"),
+    ({"flow_lead": 0.0}, "flow_lead"),
+    ({"startup_timeout": -1.0}, "startup_timeout"),
+    ({"flow_lead": math.inf}, "flow_lead"),
+])
+def test_the_node_refuses_what_the_launcher_refuses(given: dict[str, object],
+                                                   name: str) -> None:
+    with pytest.raises(ParameterError) as e:
+        clock_setup.clock_setup(given, index=0)
+    assert e.value.name == name
 
 
 # -- the clock's setup ----------------------------------------------------------------------

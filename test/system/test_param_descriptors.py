@@ -54,7 +54,11 @@ def clock_1() -> Iterator[tuple[Any, Any]]:
             node.destroy_node()
             rclpy.try_shutdown(context=ctx)
             proc.terminate()
-            proc.communicate(timeout=30)
+            try:
+                proc.communicate(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.communicate()
 
 
 def test_describe_parameters_tells_meaning_type_and_range(clock_1: tuple[Any, Any]) -> None:
