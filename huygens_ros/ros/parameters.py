@@ -15,7 +15,7 @@ import json
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 from huygens_ros.errors import ParameterError
 from huygens_ros.ros.peers import LOSS_TIMEOUT
@@ -81,7 +81,7 @@ class Param:
         """The default as ROS declares it (lists for arrays)."""
         d = self.default
         if isinstance(d, tuple):
-            return list(d)  # type: ignore[return-value]  # a tuple of one kind
+            return cast(Value, list(d))  # a tuple of one kind
         return d
 
     @property
@@ -279,7 +279,7 @@ class Values(Mapping[str, Value]):
 
     def __init__(self, table: Sequence[Param], given: Mapping[str, object]) -> None:
         self._values: dict[str, Value] = {
-            p.name: given[p.name] if p.name in given else p.default_value  # type: ignore[misc]
+            p.name: cast(Value, given[p.name]) if p.name in given else p.default_value
             for p in table}
 
     def __getitem__(self, name: str) -> Value:
@@ -348,16 +348,20 @@ def check_value(p: Param, value: object) -> None:
     is_kind, kind_text = _KIND_CHECK[p.kind]
     if not is_kind(value):
         raise ParameterError(p.name, shown(value), kind_text)
-    items = value if isinstance(value, list) else [value]
-    if p.kind in ("double", "double_array"):
-        if not all(math.isfinite(x) for x in items):  # type: ignore[arg-type]
-            raise ParameterError(p.name, value, "finite (no NaN or inf)")
-    if p.range is not None and not all(p.range.holds(x) for x in items):  # type: ignore[arg-type]
+    v = cast(Value, value)
+    if p.kind in ("double", "double_array") and not all(map(math.isfinite, _numbers(v))):
+        raise ParameterError(p.name, value, "finite (no NaN or inf)")
+    if p.range is not None and not all(map(p.range.holds, _numbers(v))):
         raise ParameterError(p.name, value, p.rule)
-    if p.choices and value not in p.choices:
+    if p.choices and v not in p.choices:
         raise ParameterError(p.name, shown(value), p.rule)
-    if p.check is not None and not p.check(value):  # type: ignore[arg-type]
+    if p.check is not None and not p.check(v):
         raise ParameterError(p.name, shown(value), p.rule)
+
+
+def _numbers(v: Value) -> list[float]:
+    """A number, or each of a list of numbers (the kind was checked first)."""
+    return [float(x) for x in v] if isinstance(v, list) else [float(v)]
 
 
 def check(table: Sequence[Param], given: Mapping[str, object]) -> Values:
@@ -384,14 +388,14 @@ def _default_text(p: Param) -> str:
     return f"`{text}`"
 
 
-def _valid_text(p: Param) -> str:
-    if p.kind == "bool" or (p.kind == "string" and not (p.choices or p.check)):
-        text = p.note and f"{p.note}"
-    else:
-        text = p.rule
-    if p.constraint:
-        text = f"{text}; {p.constraint}" if text else p.constraint
+def _cell(text: str) -> str:
     return text.replace("|", "\\|")
+
+
+def _valid_text(p: Param) -> str:
+    # A flag or a free string (a path) has no rule worth a cell, only what its value means.
+    free = p.kind == "bool" or (p.kind == "string" and not (p.choices or p.check))
+    return "; ".join(t for t in (p.note if free else p.rule, p.constraint) if t)
 
 
 def markdown_table(table: Sequence[Param]) -> str:
@@ -401,7 +405,7 @@ def markdown_table(table: Sequence[Param]) -> str:
         meaning = p.meaning + (" *(set by the launcher)*" if p.launcher else "") + (
             " *(declared by rclpy)*" if p.rclpy else "")
         lines.append(f"| `{p.name}` | {p.kind} | {_default_text(p)} | {p.unit} | "
-                     f"{_valid_text(p)} | {meaning.replace('|', chr(92) + '|')} |")
+                     f"{_cell(_valid_text(p))} | {_cell(meaning)} |")
     return "\n".join(lines)
 
 
