@@ -17,7 +17,7 @@ from huygens_ros.errors import ParameterError
 from huygens_ros.ros import parameters
 from huygens_ros.ros.parameters import Values
 from huygens_ros.sim.lockstep import check_delays
-from huygens_ros.sim.params import ClockParams
+from huygens_ros.sim.params import STOP_MODES, ClockParams, StopMode
 
 UNSET = [0.0]  # coupling / positions: a double array cannot be declared empty
 
@@ -53,7 +53,16 @@ def core_params(values: Values) -> ClockParams:
         omega=values.number("omega"), mu=values.number("mu"), h=values.number("h"),
         initial_phase=values.number("initial_phase"),
         amplitude=amplitude if amplitude > 0.0 else None, noise=values.number("noise"),
-        stop_at_period=values.integer("stop_at_period"), stop_mode=values.text("stop_mode"))
+        stop_at_period=values.integer("stop_at_period"), stop_mode=stop_mode(values))
+
+
+def stop_mode(values: Values) -> StopMode:
+    """The table's check has already held the text to one of STOP_MODES."""
+    mode = values.text("stop_mode")
+    for known in STOP_MODES:
+        if mode == known:
+            return known
+    raise ParameterError("stop_mode", mode, f"one of {', '.join(STOP_MODES)}")
 
 
 def coupling_matrix(values: Values, n: int) -> list[list[float]]:

@@ -137,8 +137,11 @@ def test_parse_gate_status_equals_rclpy(n: int) -> None:
         assert data == [int(state), sum(sent), s.mark_ns, *sent]  # the README's order
         # The bytes the photogate sent before it had a name for them.
         raw = _raw(Int64MultiArray(data=data))
-        assert raw == _raw(convert.gate_status_msg(s))
-        assert cdr.parse_gate_status(raw, n) == s
+        built = _raw(convert.gate_status_msg(s))
+        # Equal but for the alignment padding before the data, which rclpy leaves as it
+        # finds it in memory.
+        assert len(raw) == len(built) and raw[:16] == built[:16] and raw[20:] == built[20:]
+        assert cdr.parse_gate_status(raw, n) == s == cdr.parse_gate_status(built, n)
         assert cdr.parse_gate_status(raw, n).done is (state == ClockState.DONE)
 
 
