@@ -5,6 +5,13 @@ stop must fall between the same two crossings live and in playback, or the summa
 would differ.  The photogate's status says how far it has processed every clock (its
 mark) and how many crossings of each clock it has sent by then: once those have all
 arrived, nothing stamped at or before the mark is still on its way.
+
+The photogate's mark alone cannot place a stop: it learns of the stop from the clock's
+status on its own subscription, and the gate's status may overtake the clock's status on
+the way to the analyzer (different writers: DDS orders neither across the other).  So,
+with `watch_stops`, nothing later than what the clock itself has shown is released: a
+clock that kicked at t, or said it was running at t, has not stopped before t.  Once it
+has stopped, finished or been lost, it holds nothing back.
 """
 
 from __future__ import annotations
@@ -17,8 +24,10 @@ CROSSING, STOP = 0, 1
 
 
 class Sequencer:
-    def __init__(self, n: int, *, gated: bool = True) -> None:
+    def __init__(self, n: int, *, gated: bool = True, watch_stops: bool = False) -> None:
         self.gated = gated
+        # Per clock: the latest time it is known to have been running (inf: settled).
+        self.running_at = [-math.inf if watch_stops else math.inf] * n
         self.received = [0] * n
         self.sent: list[int] | None = None  # crossings the photogate had sent per clock
         self.mark = -math.inf
@@ -32,6 +41,15 @@ class Sequencer:
 
     def stop(self, clock: int, t: float, how: str) -> None:
         self._push(t, STOP, clock, how)
+
+    def running(self, clock: int, t: float) -> None:
+        """`clock` was still running at `t` (it kicked then, or said so)."""
+        if t > self.running_at[clock]:
+            self.running_at[clock] = t
+
+    def settled(self, clock: int) -> None:
+        """No stop of `clock` is still to come: it stopped, finished or was lost."""
+        self.running_at[clock] = math.inf
 
     def gate(self, mark: float, sent: Sequence[int], *, done: bool) -> None:
         self.mark, self.sent, self.done = mark, list(sent), done
@@ -51,7 +69,7 @@ class Sequencer:
         if not self.gated:
             limit = math.inf
         elif self._complete():
-            limit = math.inf if self.done else self.mark
+            limit = min(math.inf if self.done else self.mark, *self.running_at)
         else:
             return
         while self._heap and self._heap[0][0] <= limit:

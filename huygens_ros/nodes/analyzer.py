@@ -90,7 +90,9 @@ class AnalyzerNode(Node):
         self.gate: GateStatus | None = None
         self.clock_ns = 0
         self._make_taps(lease)
-        self.order = Sequencer(n, gated=self.with_photogate)
+        # A measured bag has crossings only: no clock says where it stopped.
+        measured = bool(json.loads(self.run_info).get("measured"))
+        self.order = Sequencer(n, gated=self.with_photogate, watch_stops=not measured)
         self.acks = Acks(self.lead)
         self._moved = True  # motion or photogate progress since the last tick
         self.reported = False
@@ -200,6 +202,8 @@ class AnalyzerNode(Node):
         self._heard(k, "an impact of it arrived after the loss")
         self.clocks.on_impact(k)
         self.analysis.add_impact(name, stamp / 1e9)
+        self.order.running(k, stamp / 1e9)
+        self._advance()
 
     def on_crossing(self, raw: bytes) -> None:
         name, stamp = cdr.parse_header(raw)
@@ -256,7 +260,11 @@ class AnalyzerNode(Node):
             if s.state == ClockState.STOPPED and (
                     before is None or before.state == ClockState.RUNNING):
                 self.order.stop(k, s.time / 1e9, "stopped")
-                self._advance()
+            if s.state == ClockState.RUNNING:
+                self.order.running(k, s.time / 1e9)
+            else:
+                self.order.settled(k)
+            self._advance()
 
         return cb
 
@@ -281,6 +289,7 @@ class AnalyzerNode(Node):
         self.untrusted.append(f"{self.names[k]} lost at t = {t:.3f} s: {why}")
         self.get_logger().warning(f"lost {self.names[k]} at t = {t:.3f} s ({why})")
         self.order.stop(k, t, "lost")
+        self.order.settled(k)
         self._advance()
 
     def _revived(self, v: Verdict) -> None:

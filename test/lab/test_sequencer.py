@@ -114,3 +114,32 @@ def test_a_shuffled_stream_comes_out_sorted_whatever_the_arrival_order() -> None
                  done=True)
         out += released(seq)
         assert out == sorted(events, key=lambda e: (e[0], e[1], e[2]))
+
+
+def test_a_stop_the_gate_saw_first_still_falls_where_it_happened() -> None:
+    """The gate's status overtook clock 1's stop on the wire: its mark is past the stop,
+    but clock 1 has shown itself running only up to 2.0, so what follows waits for it."""
+    seq = Sequencer(2, watch_stops=True)
+    for t in (1.0, 2.0, 3.0, 4.0):
+        seq.crossing(0, t)
+    seq.crossing(1, 1.5)
+    seq.running(0, 4.0)
+    seq.running(1, 2.0)  # its last kick
+    seq.gate(4.0, [4, 1], done=False)
+    assert [t for t, *_ in released(seq)] == [1.0, 1.5, 2.0]
+    seq.stop(1, 2.0, "hold")
+    seq.settled(1)
+    assert released(seq) == [(2.0, STOP, 1, "hold"), (3.0, CROSSING, 0, ""),
+                             (4.0, CROSSING, 0, "")]
+
+
+def test_a_clock_that_has_not_spoken_holds_everything_back() -> None:
+    seq = Sequencer(2, watch_stops=True)
+    seq.crossing(0, 1.0)
+    seq.running(0, 1.0)
+    seq.gate(2.0, [1, 0], done=False)
+    assert released(seq) == []
+    seq.running(1, 0.0)  # its first status, at t = 0
+    assert released(seq) == []
+    seq.running(1, 1.0)
+    assert released(seq) == [(1.0, CROSSING, 0, "")]

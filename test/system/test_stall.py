@@ -53,10 +53,18 @@ def test_a_stalled_clock_is_waited_for_and_the_run_stays_exact(
     rig, obs = paced_run(rigs, tmp_path)
     try:
         pid = rig.children()["clock_2"]
-        n1 = obs.count("clock_1")
-        stall(pid, 2.5)  # past its 1 s liveliness lease
-        # While it was stopped clock_1 could not run on (it waits in lockstep).
-        assert obs.count("clock_1") <= n1 + 2
+        seen: list[int] = []
+
+        def during() -> None:
+            # A second into the stall what was in flight has arrived; from then on, until
+            # clock_2 resumes, clock_1 cannot run on (it waits in lockstep).
+            t0 = time.monotonic()
+            for at in (1.0, 2.3):
+                wait_for(lambda at=at: time.monotonic() - t0 >= at, at + 1, "the stall to go on")
+                seen.append(obs.count("clock_1"))
+
+        stall(pid, 2.5, noticed=during)  # past its 1 s liveliness lease
+        assert seen[1] == seen[0], seen
         assert rig.wait(120) == 0, rig.text[-2000:]
     finally:
         obs.close()
