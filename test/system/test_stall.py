@@ -35,6 +35,10 @@ def paced_run(rigs: StartRig, tmp_path: Path, *extra: str) -> tuple[Rig, Observe
     return rig, obs
 
 
+def passed(deadline: float) -> Callable[[], bool]:
+    return lambda: time.monotonic() >= deadline
+
+
 def stall(pid: int, seconds: float, *, noticed: Callable[[], object] | None = None) -> None:
     """SIGSTOP for `seconds` (the stall under test), SIGCONT even if the check fails."""
     os.kill(pid, signal.SIGSTOP)
@@ -60,7 +64,7 @@ def test_a_stalled_clock_is_waited_for_and_the_run_stays_exact(
             # clock_2 resumes, clock_1 cannot run on (it waits in lockstep).
             t0 = time.monotonic()
             for at in (1.0, 2.3):
-                wait_for(lambda at=at: time.monotonic() - t0 >= at, at + 1, "the stall to go on")
+                wait_for(passed(t0 + at), at + 1, "the stall to go on")
                 seen.append(obs.count("clock_1"))
 
         stall(pid, 2.5, noticed=during)  # past its 1 s liveliness lease
