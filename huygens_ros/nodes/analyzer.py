@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rclpy.event_handler import (
     PublisherEventCallbacks,
@@ -18,6 +19,7 @@ from rclpy.event_handler import (
     UnsupportedEventTypeError,
 )
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import (
@@ -50,6 +52,9 @@ from huygens_ros.ros.progress import Acks, ClockProgress, Every, missing, progre
 from huygens_ros.sim.lockstep import ClockState
 
 NOT_EXACT = 4  # exit code: the run ended, but it is not the exact model's (see "reason")
+
+if TYPE_CHECKING:
+    from huygens_ros.bag.writer import BagWriter
 
 
 class AnalyzerNode(Node):
@@ -137,7 +142,7 @@ class AnalyzerNode(Node):
 
     # -- recording --------------------------------------------------------------------------
     def _make_recording(self, lease: float) -> None:
-        self.bag = None
+        self.bag: BagWriter | None = None
         self.counts: dict[str, int] = {}  # messages by topic, recorded or not
         self.latest_ns = 0  # the latest log time of anything received
         self.types = topics.graph_topics(self.names)
@@ -146,7 +151,7 @@ class AnalyzerNode(Node):
             self._open_bag(lease)
 
     def _open_bag(self, lease: float) -> None:
-        from huygens_ros.bag.writer import BagWriter
+        from huygens_ros.bag.writer import BagWriter  # only a recording analyzer loads it
 
         info = json.loads(self.run_info)
         self.bag = BagWriter(Path(self.record), metadata=info)
@@ -161,7 +166,7 @@ class AnalyzerNode(Node):
         if self.bag is not None and not self.bag.closed:  # a failed bag said why, once
             self.bag.write(topic, t_ns, raw)
 
-    def _lazy_publisher(self, topic: str, qos: object) -> None:
+    def _lazy_publisher(self, topic: str, qos: QoSProfile) -> None:
         def matched(info) -> None:  # noqa: ANN001
             self.listeners[topic] = info.current_count
 
@@ -224,7 +229,7 @@ class AnalyzerNode(Node):
             else:
                 self._emit(self.analysis.clock_stopped(self.names[k], t, how=how))
 
-    def _emit(self, outputs: list) -> None:  # noqa: ANN001
+    def _emit(self, outputs: list) -> None:
         for out in outputs:
             if out.kind == "locked":
                 self._publish(topics.LOCKED, convert.bool_msg(out.value), convert.ns_round(out.t))

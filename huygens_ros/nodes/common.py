@@ -109,7 +109,7 @@ def make_executor() -> SingleThreadedExecutor:
     so every node drives it with spin_once() in its own loop."""
     if os.environ.get("HUYGENS_EXECUTOR", "events") == "events":
         try:
-            from rclpy.experimental import EventsExecutor
+            from rclpy.experimental.events_executor import EventsExecutor
 
             return EventsExecutor()  # type: ignore[return-value]
         except Exception:  # noqa: BLE001  (older rclpy: no experimental executor)
@@ -150,10 +150,11 @@ class RawTaps:
 
         self._rclpy = rclpy_implementation
         self.node = node
-        self.taps: list[tuple[object, type, Callable[[bytes], None]]] = []
-        self.late: list[tuple[object, type, Callable[[bytes], None]]] = []
-        self.handlers: list[object] = []
-        self._wait_set = None
+        # rcl's own handles (rclpy's C extension types): Any at this boundary.
+        self.taps: list[tuple[Any, type, Callable[[bytes], None]]] = []
+        self.late: list[tuple[Any, type, Callable[[bytes], None]]] = []
+        self.handlers: list[Any] = []
+        self._wait_set: Any = None
 
     def add(self, msg_type: type, topic: str, callback: Callable[[bytes], None],
             qos: object, *, events: object | None = None, last: bool = False) -> None:
@@ -163,7 +164,7 @@ class RawTaps:
 
         check_is_valid_msg_type(msg_type)  # loads its type support, as create_subscription does
         with self.node.handle:
-            handle = self._rclpy.Subscription(
+            handle: Any = self._rclpy.Subscription(
                 self.node.handle, msg_type, topic, qos.get_c_qos_profile(), None)  # type: ignore[attr-defined]
         (self.late if last else self.taps).append((handle, msg_type, callback))
         self._wait_set = None
@@ -199,8 +200,10 @@ class RawTaps:
         """Block until a tap has data or `timeout` s pass."""
         ws = self._wait_set
         if ws is None:
+            context = self.node.context.handle
+            assert context is not None  # a node's context lives as long as the node
             ws = self._wait_set = self._rclpy.WaitSet(
-                len(self.taps) + len(self.late), 0, 0, 0, 0, 0, self.node.context.handle)
+                len(self.taps) + len(self.late), 0, 0, 0, 0, 0, context)
         ws.clear_entities()
         for handle, _, _ in self.taps + self.late:
             ws.add_subscription(handle)
@@ -208,11 +211,11 @@ class RawTaps:
 
     def destroy(self) -> None:
         for h in self.handlers:
-            self.node.remove_waitable(h)  # type: ignore[arg-type]
-            h.destroy()  # type: ignore[attr-defined]
+            self.node.remove_waitable(h)
+            h.destroy()
         self.handlers.clear()
         for handle, _, _ in self.taps + self.late:
-            handle.destroy_when_not_in_use()  # type: ignore[attr-defined]
+            handle.destroy_when_not_in_use()
         self.taps.clear()
         self.late.clear()
 

@@ -74,7 +74,7 @@ class Watcher:
     def lost(self, k: int) -> bool:
         return self.watch.lost(k)
 
-    def check(self, drain: Callable[[], None]) -> list[Verdict]:
+    def check(self, drain: Callable[[], object]) -> list[Verdict]:
         """Judge the suspects; returns the peers now declared lost.
 
         Before a loss is declared, whatever has arrived is handed over first (`drain`): a

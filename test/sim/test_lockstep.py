@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pytest
 from lockstep_harness import run_in_process
@@ -40,7 +42,8 @@ def orders_for(n: int) -> list[list[int] | None]:
             [int(x) for x in rng.integers(0, n, 31)]]
 
 
-def core_stamps(clocks, wall: WallParams, *, periods: int, seed: int = 0) -> list[list[int]]:
+def core_stamps(clocks: Sequence[ClockParams], wall: WallParams, *, periods: int,
+                seed: int = 0) -> list[list[int]]:
     run = simulate(clocks, wall, periods=periods, seed=seed)
     out: list[list[int]] = [[] for _ in clocks]
     for stamp, i in run.impacts:
@@ -49,7 +52,8 @@ def core_stamps(clocks, wall: WallParams, *, periods: int, seed: int = 0) -> lis
     return out
 
 
-def lockstep(clocks, wall: WallParams, *, periods: int, seed: int = 0, order=None):
+def lockstep(clocks: Sequence[ClockParams], wall: WallParams, *, periods: int, seed: int = 0,
+             order: Sequence[int] | None = None) -> list[list[int]]:
     return run_in_process(clocks, wall.alpha.tolist(), wall.delay.tolist(), seed=seed,
                           periods=periods, order=order)
 
@@ -176,17 +180,17 @@ def test_status_round_trips_through_its_numbers() -> None:
     assert len(data) == STATUS_HEAD + 4
     assert Status.decode(data, 4) == s
     assert Status.decode(data, 4).end == 12.5
-    assert Status.decode(np.array(data), 4) == s  # what a message's data array holds
+    assert Status.decode(np.array(data).tolist(), 4) == s  # what a message's data array holds
 
 
 def test_status_without_an_end_says_so() -> None:
-    s = Status(0, 5, 1, 0, NO_END, 0, 0, (1, 0))
+    s = Status(0, 5, 1, ClockState.RUNNING, NO_END, 0, 0, (1, 0))
     assert Status.decode(s.encode(), 2).end is None
 
 
 @pytest.mark.parametrize("n", [1, 3])
 def test_status_of_the_wrong_length_is_refused(n: int) -> None:
-    data = Status(0, 5, 1, 0, NO_END, 0, 0, (1, 0)).encode()
+    data = Status(0, 5, 1, ClockState.RUNNING, NO_END, 0, 0, (1, 0)).encode()
     with pytest.raises(ValueError, match="expected"):
         Status.decode(data, n)
 
@@ -255,10 +259,12 @@ def test_a_clock_goes_no_further_than_its_peer_promised() -> None:
     # Until the peer has heard that kick, its promise no longer holds.
     assert p.step()[0] == []
     peer.on_impact(1, kicks[0].stamp)
+    assert status is not None
     peer.on_status(status)
     peer_kicks, _, peer_status = peer.step()
     assert [k.t for k in peer_kicks] == _solo_kicks(peer.params, 2.0)
     p.on_impact(0, peer_kicks[0].stamp)
+    assert peer_status is not None
     p.on_status(peer_status)
     assert len(p.step()[0]) == 1
 
@@ -271,8 +277,9 @@ def _solo_kicks(params: ClockParams, until: float) -> list[float]:
 
 
 # -- implicit promises: an impact bounds its sender's next kick -----------------------------
-def _counts(clocks, wall: WallParams, *, periods: int, seed: int = 0, implicit: bool = True,
-            order=None) -> tuple[list[list[int]], dict[str, int]]:
+def _counts(clocks: Sequence[ClockParams], wall: WallParams, *, periods: int, seed: int = 0,
+            implicit: bool = True, order: Sequence[int] | None = None,
+            ) -> tuple[list[list[int]], dict[str, int]]:
     counts: dict[str, int] = {}
     stamps = run_in_process(clocks, wall.alpha.tolist(), wall.delay.tolist(), seed=seed,
                             periods=periods, order=order, implicit=implicit, counts=counts)
@@ -335,8 +342,8 @@ def test_strong_knocks_across_a_delay_equal_the_core() -> None:
 
 
 @pytest.mark.parametrize("noise", [0.0, PAPER_RHO])
-def test_the_impacts_never_promise_more_than_the_next_kick_keeps(noise: float,
-                                                                 monkeypatch) -> None:
+def test_the_impacts_never_promise_more_than_the_next_kick_keeps(
+        noise: float, monkeypatch: pytest.MonkeyPatch) -> None:
     """Every bound a clock draws from the impacts is checked against the core's next kick.
 
     The bound holds unless a knock the clock has not heard of (or has yet to send) reaches
