@@ -14,26 +14,33 @@ from the delay d_n = (Phi_1 - Phi_2)/2pi (periods) sampled at clock 1's kicks:
 - time to lock: the first period after which d stays within 0.01 periods (noise: the
   1000-period running mean within 0.25 periods) of its mean over the last 5 %.
 
-The cells go to a ProcessPoolExecutor as independent top-level functions with plain
-arguments, so the same tasks could be handed to any executor.  Output: ``lockmap.csv``
-and ``lockmap.png`` in --out, with the paper's first-order bound and the exact map's
-bound (:func:`huygens_ros.sim.theory.eps_max_exact`) overlaid.
+The cells are independent top-level functions with plain arguments: they run on a
+process pool, or on a Dask cluster with --scheduler (:mod:`huygens_ros.studies.sweep`),
+with the same results bit for bit.  Each finished cell is journaled in
+``lockmap.partial.jsonl`` in --out, so the same command after an interrupt resumes.
+Output: ``lockmap.csv`` (rows in grid order, whatever order the cells finished in) and
+``lockmap.png`` in --out, with the paper's first-order bound and the exact map's bound
+(:func:`huygens_ros.sim.theory.eps_max_exact`) overlaid.  --bench runs the map on the
+pool and on a LocalCluster of as many workers, back to back, and compares.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
+import io
 import math
 import os
 import sys
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, as_completed
 from typing import NoReturn, TypeVar
 
 import numpy as np
 
+from huygens_ros import __version__
 from huygens_ros.cli import args as cli_args
 from huygens_ros.errors import HuygensError
 from huygens_ros.sim import theory
@@ -47,6 +54,7 @@ from huygens_ros.sim.params import (
     WallParams,
 )
 from huygens_ros.sim.wall import Run
+from huygens_ros.studies import sweep
 
 TAIL = 0.25
 END = 0.05
@@ -55,6 +63,7 @@ LOCK_TOL_NOISY = 0.5
 SETTLE_TOL = 0.01
 SETTLE_TOL_NOISY = 0.25
 SMOOTH = 1000
+JOURNAL = "lockmap.partial.jsonl"
 
 FIELDS = (
     "alpha", "eps", "noise", "seed", "periods", "locked", "drift_periods", "phase",
@@ -134,6 +143,7 @@ class _Parser(argparse.ArgumentParser):
 
 _positive_int = cli_args.integer(1)
 _number = cli_args.number()
+_seconds = cli_args.number(0.1)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -153,7 +163,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, nargs="+", default=[0], help="noise seeds (default 0)")
     p.add_argument("--out", default="out/lockmap", help="output directory")
     p.add_argument("--workers", type=_positive_int, default=None,
-                   help="worker processes (default: os.cpu_count())")
+                   help="processes of the pool or of --scheduler local "
+                   "(default: os.cpu_count())")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the cells on the Dask cluster at ADDRESS (e.g. "
+                   "tcp://host:8786), or 'local' for a LocalCluster on this machine")
+    p.add_argument("--connect-timeout", type=_seconds, default=sweep.CONNECT_TIMEOUT,
+                   metavar="S", help="give up on an unreachable --scheduler after S seconds "
+                   f"(default {sweep.CONNECT_TIMEOUT:g})")
+    p.add_argument("--bench", action="store_true",
+                   help="run the map on the pool and on a LocalCluster of --workers "
+                   "workers, back to back (no journal); print both times and the ratio")
     return p
 
 
@@ -169,30 +189,6 @@ def _grid(parser: argparse.ArgumentParser, name: str, spec: Sequence[str] | None
     if hi < lo:
         parser.error(f"--{name}: MAX {hi!r} is below MIN {lo!r}")
     return np.linspace(lo, hi, n) if n > 1 else np.array([lo])
-
-
-class _Progress:
-    """Cells done / total, rate and ETA on stderr, at most once a second (and at the end)."""
-
-    def __init__(self, total: int) -> None:
-        self.total = total
-        self.started = time.monotonic()
-        self.shown = -math.inf
-        self.tty = sys.stderr.isatty()
-
-    def __call__(self, done: int) -> None:
-        now = time.monotonic()
-        if done < self.total and now - self.shown < 1.0:
-            return
-        self.shown = now
-        elapsed = now - self.started
-        rate = done / elapsed if elapsed > 0.0 else 0.0
-        eta = (self.total - done) / rate if rate > 0.0 else math.inf
-        end = "\n" if done == self.total or not self.tty else ""
-        sys.stderr.write(
-            f"\rlockmap: {done}/{self.total} cells  {rate:.2f} cells/s  ETA {eta:.0f} s  {end}"
-        )
-        sys.stderr.flush()
 
 
 _T = TypeVar("_T")
@@ -214,11 +210,11 @@ def run_tasks(
 
 
 def write_csv(path: str, rows: Sequence[dict[str, object]]) -> None:
-    with open(path, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=FIELDS)
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: _fmt(row[k]) for k in FIELDS})
+    """The rows as CSV, written beside `path` and renamed onto it (never half a file)."""
+    tmp = f"{path}.tmp"
+    with open(tmp, "w", newline="") as fh:
+        fh.write(_csv_text(rows))
+    os.replace(tmp, path)
 
 
 def _fmt(value: object) -> object:
@@ -281,45 +277,143 @@ def plot(
     plt.close(fig)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = _parser()
-    args = parser.parse_args(argv)
-    alphas = _grid(parser, "alpha", args.alpha, (5e-5, 1.2e-3, 12))
-    epss = _grid(parser, "eps", args.eps, (0.0, 3e-3, 12))
+_CellTask = tuple[Callable[..., dict[str, object]], tuple[object, ...]]
+
+
+def _check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     if args.periods < 100:
         parser.error(f"--periods: must be >= 100 to have a tail to judge: {args.periods}")
     if any(rho < 0.0 for rho in args.noise):
         parser.error(f"--noise: rho must be >= 0: {args.noise}")
     if any(s < 0 for s in args.seed):
         parser.error(f"--seed: must be >= 0: {args.seed}")
+    if args.scheduler is not None and args.scheduler != "local" and args.workers is not None:
+        parser.error("--workers: sets the pool's or --scheduler local's processes; "
+                     f"the cluster at {args.scheduler} has its own")
+    if args.bench and args.scheduler is not None:
+        parser.error("--bench: compares the pool with a LocalCluster itself; "
+                     "leave out --scheduler")
+
+
+def _sweep_header(args: argparse.Namespace, alphas: np.ndarray, epss: np.ndarray,
+                  cells: int) -> dict[str, object]:
+    """What makes two sweeps the same: a journal with another header is not resumed."""
+    return {
+        "sweep": "huygens-rig lockmap", "version": __version__, "cells": cells,
+        "alpha": [float(a) for a in alphas], "eps": [float(e) for e in epss],
+        "periods": int(args.periods), "noise": [float(r) for r in args.noise],
+        "seed": [int(s) for s in args.seed],
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    alphas = _grid(parser, "alpha", args.alpha, (5e-5, 1.2e-3, 12))
+    epss = _grid(parser, "eps", args.eps, (0.0, 3e-3, 12))
+    _check(parser, args)
     if np.any(np.abs(epss) >= PAPER_OMEGA):
         parser.error(f"--eps: |eps| must be below omega = {PAPER_OMEGA}")
     try:
         os.makedirs(args.out, exist_ok=True)
     except OSError as exc:
         parser.error(f"--out: {exc}")
-    tasks: list[tuple[Callable[..., dict[str, object]], tuple[object, ...]]] = [
+    tasks: list[_CellTask] = [
         (cell, (float(a), float(e), int(args.periods), float(rho), int(s)))
         for rho in args.noise for s in args.seed for e in epss for a in alphas
     ]
     curve_alphas = np.unique(np.linspace(max(alphas.min(), 0.0), alphas.max(), 16))
     curve_tasks = [(boundary, (float(a),)) for a in curve_alphas if a > 0.0]
+    workers = args.workers or os.cpu_count() or 1
     try:
-        with ProcessPoolExecutor(max_workers=args.workers or os.cpu_count()) as pool:
-            # The overlay curve first, uncounted: a few seconds of theory, then the cells.
-            curve_futures = [pool.submit(fn, *fargs) for fn, fargs in curve_tasks]
-            rows = run_tasks(pool, tasks, _Progress(len(tasks)))
-            curve = [f.result() for f in curve_futures]
+        if args.bench:
+            rows, curve = _bench(tasks, curve_tasks, workers=workers)
+        else:
+            header = _sweep_header(args, alphas, epss, len(tasks))
+            rows, curve = _journaled(args, tasks, curve_tasks, header, workers=workers)
     except HuygensError as exc:
         sys.stderr.write(f"{parser.prog}: error: {exc}\n")
         return 2
+    except KeyboardInterrupt:
+        return 130
     csv_path = os.path.join(args.out, "lockmap.csv")
     png_path = os.path.join(args.out, "lockmap.png")
     write_csv(csv_path, rows)
-    plot(png_path, rows, curve)
+    tmp_png = os.path.join(args.out, "lockmap.tmp.png")
+    plot(tmp_png, rows, curve)
+    os.replace(tmp_png, png_path)
+    if not args.bench:
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(os.path.join(args.out, JOURNAL))
     locked = sum(bool(r["locked"]) for r in rows)
     print(f"{len(rows)} cells, {locked} locked; wrote {csv_path} and {png_path}")
     return 0
+
+
+def _journaled(
+    args: argparse.Namespace, tasks: Sequence[_CellTask], curve_tasks: Sequence[sweep.Task],
+    header: dict[str, object], *, workers: int,
+) -> tuple[list[dict[str, object]], list[tuple[float, float]]]:
+    """The sweep, resumed from --out's journal if it holds some of this sweep's cells."""
+    path = os.path.join(args.out, JOURNAL)
+    journal, done = sweep.Journal.open(path, header, cells=len(tasks))
+    try:
+        if done:
+            sys.stderr.write(f"lockmap: resuming: {len(done)} of {len(tasks)} cells "
+                             f"already in {path}\n")
+        runner = sweep.make_runner(args.scheduler, workers=workers,
+                                   timeout=args.connect_timeout)
+        try:
+            # The overlay curve first, uncounted: a few seconds of theory, then the cells.
+            return sweep.run_sweep(
+                runner, tasks, journal=journal, done=done, side=curve_tasks,
+                on_done=sweep.Progress("lockmap", len(tasks), start=len(done)),
+            )
+        finally:
+            runner.close()
+    except KeyboardInterrupt:
+        sys.stderr.write(f"\nlockmap: interrupted: {len(done)} of {len(tasks)} cells kept "
+                         f"in {path}; the same command resumes\n")
+        raise
+    finally:
+        journal.close()
+
+
+def _bench(
+    tasks: Sequence[_CellTask], curve_tasks: Sequence[sweep.Task], *, workers: int
+) -> tuple[list[dict[str, object]], list[tuple[float, float]]]:
+    """The same map on the pool, then on a LocalCluster of as many workers; both timed."""
+    results = []
+    for make in (lambda: sweep.PoolRunner(workers=workers),
+                 lambda: sweep.local_cluster(workers=workers)):
+        started = time.perf_counter()
+        runner = make()
+        ready = time.perf_counter()
+        try:
+            rows, curve = sweep.run_sweep(runner, tasks, side=curve_tasks,
+                                          on_done=sweep.Progress("lockmap", len(tasks)))
+        finally:
+            runner.close()
+        ended = time.perf_counter()
+        print(f"{runner.label}: {ended - started:.1f} s (start-up {ready - started:.1f} s, "
+              f"cells {ended - ready:.1f} s)", flush=True)
+        results.append((ended - started, ended - ready, rows, curve))
+    (pool_s, pool_cells, pool_rows, curve), (dask_s, dask_cells, dask_rows, _) = results
+    same = _csv_text(pool_rows) == _csv_text(dask_rows)
+    print(f"LocalCluster / pool: {dask_s / pool_s:.3f} overall, {dask_cells / pool_cells:.3f} "
+          f"cells only; CSVs {'identical' if same else 'DIFFER'}", flush=True)
+    if not same:
+        raise HuygensError("the pool's and the LocalCluster's lock maps differ")
+    return pool_rows, curve
+
+
+def _csv_text(rows: Sequence[dict[str, object]]) -> str:
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=FIELDS)
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: _fmt(row[k]) for k in FIELDS})
+    return out.getvalue()
 
 
 if __name__ == "__main__":
