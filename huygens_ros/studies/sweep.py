@@ -22,6 +22,7 @@ import math
 import os
 import signal
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
@@ -123,28 +124,33 @@ class DaskRunner:
                 run_batch, [fn] * len(spans), arglists, key=keys, retries=DASK_RETRIES, pure=False
             )
             members.update(zip(keys, spans, strict=True))
-        pending = dask_completed(futures, with_results=True)
+        pending = dask_completed(futures, with_results=True)  # type: ignore[no-untyped-call]
         del futures  # a result leaves the cluster's memory as soon as we hold it
         try:
-            for batch in pending.batches():
+            for batch in pending.batches():  # type: ignore[no-untyped-call]
                 for fut, results in batch:
                     yield from zip(members.pop(fut.key), results, strict=True)
         finally:
-            pending.clear()
+            pending.clear()  # type: ignore[no-untyped-call]
 
     def _batch_size(self, count: int) -> int:
         # Cells of a few tens of milliseconds cost a Dask worker a good part of that again in
         # messages; batches of them cost it nothing noticeable, while ~BATCHES_PER_THREAD of
         # them per thread keep the load balanced and bound what a lost worker takes along.
-        threads = max(1, sum(self.client.nthreads().values()))
+        threads = max(1, sum(self.client.nthreads().values()))  # type: ignore[no-untyped-call]
         return max(1, math.ceil(count / (BATCHES_PER_THREAD * threads)))
 
     def close(self) -> None:
         with contextlib.suppress(OSError, RuntimeError, TimeoutError):
-            self.client.close()
+            self.client.close()  # type: ignore[no-untyped-call]
         if self.cluster is not None:
             with contextlib.suppress(OSError, RuntimeError, TimeoutError):
                 self.cluster.close()
+
+
+def run_batch(fn: Callable[..., Any], arglists: Sequence[tuple[object, ...]]) -> list[Any]:
+    """Several tasks of one function as one (a top-level task: less per-task overhead)."""
+    return [fn(*args) for args in arglists]
 
 
 def _runs_of_same_function(tasks: Sequence[Task]) -> Iterator[tuple[int, int]]:
@@ -157,16 +163,23 @@ def _runs_of_same_function(tasks: Sequence[Task]) -> Iterator[tuple[int, int]]:
             start = k
 
 
+def dask_setup(worker: object) -> None:
+    """Dask's preload hook, run in each of our LocalCluster's worker processes (restarted
+    ones too): like a pool worker, leave Ctrl-C to the sweep, which closes the cluster."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def local_cluster(*, workers: int) -> DaskRunner:
     """A LocalCluster of `workers` single-threaded processes on loopback, no dashboard."""
     from distributed import Client, LocalCluster
 
-    cluster = LocalCluster(
+    cluster = LocalCluster(  # type: ignore[no-untyped-call]
         n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
         dashboard_address=None, silence_logs=logging.ERROR,
     )
     try:
-        client = Client(cluster)
+        client = Client(cluster)  # type: ignore[no-untyped-call]
     except BaseException:
         cluster.close()
         raise
@@ -178,7 +191,7 @@ def connect(address: str, *, timeout: float = CONNECT_TIMEOUT) -> DaskRunner:
     from distributed import Client
 
     try:
-        client = Client(address, timeout=timeout)
+        client = Client(address, timeout=timeout)  # type: ignore[no-untyped-call]
     except (OSError, TimeoutError, ValueError) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         if isinstance(exc, OSError | TimeoutError):
@@ -354,8 +367,3 @@ class Progress:
             f"\r{self.name}: {done}/{self.total} cells  {rate:.2f} cells/s  ETA {eta:.0f} s  {end}"
         )
         sys.stderr.flush()
-
-
-def run_batch(fn: Callable[..., Any], arglists: Sequence[tuple[object, ...]]) -> list[Any]:
-    """Several tasks of one function as one (a top-level task: less per-task overhead)."""
-    return [fn(*args) for args in arglists]

@@ -52,7 +52,7 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> bytes:
 
 @pytest.fixture
 def cluster() -> Iterator[LocalCluster]:
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",  # type: ignore[no-untyped-call]
                       dashboard_address=None, silence_logs=logging.ERROR) as c:
         yield c
 
@@ -162,7 +162,7 @@ def test_workers_with_a_users_scheduler_is_a_usage_error(
 def test_a_worker_killed_mid_sweep_costs_only_its_tasks(
     reference: bytes, cluster: LocalCluster, tmp_path: Path
 ) -> None:
-    with Client(cluster) as client:
+    with Client(cluster) as client:  # type: ignore[no-untyped-call]
         pids = set(client.run(os.getpid).values())
         assert len(pids) == 2
         codes: list[int] = []
@@ -197,21 +197,33 @@ def _session_pids(sid: int) -> list[int]:
     return pids
 
 
-@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
-def test_an_interrupted_sweep_resumes(reference: bytes, tmp_path: Path,
-                                      stop: signal.Signals) -> None:
-    cmd = [RIG, "lockmap", *GRID, "--workers", "2", "--out", str(tmp_path)]
+# Ctrl-C in a terminal reaches the whole process group (the workers too); a kill -9 only
+# the sweep's process, whose workers must not outlive it.
+INTERRUPTS = [
+    pytest.param([], signal.SIGINT, True, id="pool-ctrl-c"),
+    pytest.param([], signal.SIGKILL, False, id="pool-sigkill"),
+    pytest.param(["--scheduler", "local"], signal.SIGINT, True, id="localcluster-ctrl-c"),
+]
+
+
+@pytest.mark.parametrize(("where", "stop", "to_group"), INTERRUPTS)
+def test_an_interrupted_sweep_resumes(reference: bytes, tmp_path: Path, where: list[str],
+                                      stop: signal.Signals, to_group: bool) -> None:
+    cmd = [RIG, "lockmap", *GRID, *where, "--workers", "2", "--out", str(tmp_path)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     try:
         wait_for(lambda: journal_cells(tmp_path) >= 3 or proc.poll() is not None, 120.0,
                  "three cells journaled")
         assert proc.poll() is None, "the sweep ended before it could be interrupted"
-        proc.send_signal(stop)
+        if to_group:
+            os.killpg(proc.pid, stop)
+        else:
+            proc.send_signal(stop)
         _, err = proc.communicate(timeout=60.0)
-        wait_for(lambda: not _session_pids(proc.pid), 20.0, "the pool's workers to end")
+        wait_for(lambda: not _session_pids(proc.pid), 20.0, "the workers to end")
     finally:
-        if proc.poll() is None:
+        if proc.poll() is None or _session_pids(proc.pid):
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     kept = journal_cells(tmp_path)
