@@ -176,7 +176,7 @@ def local_cluster(*, workers: int) -> DaskRunner:
 
     cluster = LocalCluster(  # type: ignore[no-untyped-call]
         n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-        dashboard_address=None, silence_logs=logging.ERROR,
+        dashboard_address=None, silence_logs=logging.ERROR, preload=[__name__],
     )
     try:
         client = Client(cluster)  # type: ignore[no-untyped-call]
