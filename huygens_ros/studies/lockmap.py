@@ -171,9 +171,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--connect-timeout", type=_seconds, default=sweep.CONNECT_TIMEOUT,
                    metavar="S", help="give up on an unreachable --scheduler after S seconds "
                    f"(default {sweep.CONNECT_TIMEOUT:g})")
-    p.add_argument("--bench", action="store_true",
+    p.add_argument("--bench", type=_positive_int, nargs="?", const=1, default=None,
+                   metavar="ROUNDS",
                    help="run the map on the pool and on a LocalCluster of --workers "
-                   "workers, back to back (no journal); print both times and the ratio")
+                   "workers, back to back, ROUNDS times (default 1; no journal); print the "
+                   "times and the ratio of the best of each")
     return p
 
 
@@ -290,7 +292,7 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     if args.scheduler is not None and args.scheduler != "local" and args.workers is not None:
         parser.error("--workers: sets the pool's or --scheduler local's processes; "
                      f"the cluster at {args.scheduler} has its own")
-    if args.bench and args.scheduler is not None:
+    if args.bench is not None and args.scheduler is not None:
         parser.error("--bench: compares the pool with a LocalCluster itself; "
                      "leave out --scheduler")
 
@@ -326,8 +328,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     curve_tasks = [(boundary, (float(a),)) for a in curve_alphas if a > 0.0]
     workers = args.workers or os.cpu_count() or 1
     try:
-        if args.bench:
-            rows, curve = _bench(tasks, curve_tasks, workers=workers)
+        if args.bench is not None:
+            rows, curve = _bench(tasks, curve_tasks, workers=workers, rounds=args.bench)
         else:
             header = _sweep_header(args, alphas, epss, len(tasks))
             rows, curve = _journaled(args, tasks, curve_tasks, header, workers=workers)
@@ -342,7 +344,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     tmp_png = os.path.join(args.out, "lockmap.tmp.png")
     plot(tmp_png, rows, curve)
     os.replace(tmp_png, png_path)
-    if not args.bench:
+    if args.bench is None:
         with contextlib.suppress(FileNotFoundError):
             os.remove(os.path.join(args.out, JOURNAL))
     locked = sum(bool(r["locked"]) for r in rows)
@@ -380,31 +382,46 @@ def _journaled(
 
 
 def _bench(
-    tasks: Sequence[_CellTask], curve_tasks: Sequence[sweep.Task], *, workers: int
+    tasks: Sequence[_CellTask], curve_tasks: Sequence[sweep.Task], *, workers: int,
+    rounds: int,
 ) -> tuple[list[dict[str, object]], list[tuple[float, float]]]:
-    """The same map on the pool, then on a LocalCluster of as many workers; both timed."""
-    results = []
-    for make in (lambda: sweep.PoolRunner(workers=workers),
-                 lambda: sweep.local_cluster(workers=workers)):
-        started = time.perf_counter()
-        runner = make()
-        ready = time.perf_counter()
-        try:
-            rows, curve = sweep.run_sweep(runner, tasks, side=curve_tasks,
-                                          on_done=sweep.Progress("lockmap", len(tasks)))
-        finally:
-            runner.close()
-        ended = time.perf_counter()
-        print(f"{runner.label}: {ended - started:.1f} s (start-up {ready - started:.1f} s, "
-              f"cells {ended - ready:.1f} s)", flush=True)
-        results.append((ended - started, ended - ready, rows, curve))
-    (pool_s, pool_cells, pool_rows, curve), (dask_s, dask_cells, dask_rows, _) = results
-    same = _csv_text(pool_rows) == _csv_text(dask_rows)
-    print(f"LocalCluster / pool: {dask_s / pool_s:.3f} overall, {dask_cells / pool_cells:.3f} "
-          f"cells only; CSVs {'identical' if same else 'DIFFER'}", flush=True)
-    if not same:
-        raise HuygensError("the pool's and the LocalCluster's lock maps differ")
-    return pool_rows, curve
+    """The same map on the pool, then on a LocalCluster of as many workers, `rounds` times.
+
+    Alternating rounds and the best of each make the ratio fair on a machine whose other
+    load comes and goes; each round starts its own pool and cluster.
+    """
+    makers: dict[str, Callable[[], sweep.Runner]] = {
+        "pool": lambda: sweep.PoolRunner(workers=workers),
+        "cluster": lambda: sweep.local_cluster(workers=workers),
+    }
+    best: dict[str, tuple[float, float]] = {}
+    texts: dict[str, str] = {}
+    rows: list[dict[str, object]] = []
+    curve: list[tuple[float, float]] = []
+    for _ in range(rounds):
+        for name, make in makers.items():
+            started, cpu = time.perf_counter(), time.process_time()
+            runner = make()
+            ready = time.perf_counter()
+            try:
+                rows, curve = sweep.run_sweep(runner, tasks, side=curve_tasks,
+                                              on_done=sweep.Progress("lockmap", len(tasks)))
+            finally:
+                runner.close()
+            ended, cpu = time.perf_counter(), time.process_time() - cpu
+            # This process's own CPU: the pool's bookkeeping, or the LocalCluster's
+            # scheduler, nannies and client, taken from the cores the workers run on.
+            print(f"{runner.label}: {ended - started:.1f} s (start-up {ready - started:.1f} s, "
+                  f"cells {ended - ready:.1f} s; CPU of this process {cpu:.1f} s)", flush=True)
+            overall, cells = best.get(name, (math.inf, math.inf))
+            best[name] = (min(overall, ended - started), min(cells, ended - ready))
+            texts.setdefault(name, _csv_text(rows))
+            if texts[name] != texts["pool"]:
+                raise HuygensError("the pool's and the LocalCluster's lock maps differ")
+    (pool_s, pool_cells), (dask_s, dask_cells) = best["pool"], best["cluster"]
+    print(f"LocalCluster / pool, best of {rounds}: {dask_s / pool_s:.3f} overall, "
+          f"{dask_cells / pool_cells:.3f} cells only; CSVs identical", flush=True)
+    return rows, curve
 
 
 def _csv_text(rows: Sequence[dict[str, object]]) -> str:

@@ -221,39 +221,45 @@ def _plain(value: object) -> object:
 
 
 class Journal:
-    """Finished rows of one sweep, appended and flushed as they come (see the module doc)."""
+    """Finished rows of one sweep, appended and flushed as they come (see the module doc).
 
-    def __init__(self, path: str, header: dict[str, object], fh: IO[str]) -> None:
+    The file is created with the first row, so a sweep that fails to start leaves none.
+    """
+
+    def __init__(self, path: str, header: dict[str, object], *, exists: bool) -> None:
         self.path = path
         self.header = header
-        self._fh = fh
+        self._exists = exists
+        self._fh: IO[str] | None = None
 
     @classmethod
     def open(
         cls, path: str, header: dict[str, object], *, cells: int
     ) -> tuple[Journal, dict[int, Row]]:
         """The journal at `path` (new, or the same sweep's) and the rows it already holds."""
-        done: dict[int, Row] = {}
-        if os.path.exists(path):
-            done = _read_journal(path, header, cells=cells)
-            fh = open(path, "a", encoding="utf-8")
-        else:
-            fh = open(path, "w", encoding="utf-8")
-            fh.write(json.dumps({"journal": header}, default=_plain) + "\n")
-            fh.flush()
-        return cls(path, header, fh), done
+        exists = os.path.exists(path)
+        done = _read_journal(path, header, cells=cells) if exists else {}
+        return cls(path, header, exists=exists), done
 
     def record(self, index: int, row: Row) -> None:
+        if self._fh is None:
+            self._fh = self._start()
         self._fh.write(json.dumps({"cell": index, "row": row}, default=_plain) + "\n")
         self._fh.flush()
 
-    def close(self) -> None:
-        self._fh.close()
+    def _start(self) -> IO[str]:
+        try:
+            fh = open(self.path, "a" if self._exists else "w", encoding="utf-8")
+        except OSError as exc:
+            raise SweepError(f"{self.path}: cannot write it: {exc.strerror}") from None
+        if not self._exists:
+            fh.write(json.dumps({"journal": self.header}, default=_plain) + "\n")
+        return fh
 
-    def remove(self) -> None:
-        self.close()
-        with contextlib.suppress(FileNotFoundError):
-            os.remove(self.path)
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
 
 
 def _read_journal(path: str, header: dict[str, object], *, cells: int) -> dict[int, Row]:

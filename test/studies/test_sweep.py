@@ -148,6 +148,7 @@ def test_an_unreachable_scheduler_is_one_line_within_the_timeout(
     assert code == 2 and took < 30.0
     assert err.count("\n") == 1 and "Traceback" not in err
     assert f"--scheduler {address}: no scheduler reachable within 2 s" in err
+    assert os.listdir(tmp_path) == []  # no journal of a sweep that never started
 
 
 def test_workers_with_a_users_scheduler_is_a_usage_error(
@@ -250,7 +251,7 @@ def test_bench_runs_pool_and_cluster_and_compares(tmp_path: Path,
                          "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "process pool (2 processes): " in out and "LocalCluster (2 workers): " in out
-    assert "CSVs identical" in out and "LocalCluster / pool: " in out
+    assert "CSVs identical" in out and "LocalCluster / pool, best of 1: " in out
     assert (tmp_path / "lockmap.csv").exists() and not (tmp_path / lockmap.JOURNAL).exists()
 
 
