@@ -32,6 +32,7 @@ import csv
 import io
 import math
 import os
+import resource
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -394,13 +395,13 @@ def _bench(
         "pool": lambda: sweep.PoolRunner(workers=workers),
         "cluster": lambda: sweep.local_cluster(workers=workers),
     }
-    best: dict[str, tuple[float, float]] = {}
+    best: dict[str, tuple[float, float, float]] = {}
     texts: dict[str, str] = {}
     rows: list[dict[str, object]] = []
     curve: list[tuple[float, float]] = []
     for _ in range(rounds):
         for name, make in makers.items():
-            started, cpu = time.perf_counter(), time.process_time()
+            started, cpu = time.perf_counter(), _cpu_seconds()
             runner = make()
             ready = time.perf_counter()
             try:
@@ -408,20 +409,32 @@ def _bench(
                                               on_done=sweep.Progress("lockmap", len(tasks)))
             finally:
                 runner.close()
-            ended, cpu = time.perf_counter(), time.process_time() - cpu
-            # This process's own CPU: the pool's bookkeeping, or the LocalCluster's
-            # scheduler, nannies and client, taken from the cores the workers run on.
+            ended = time.perf_counter()
+            own, total = (now - then for now, then in zip(_cpu_seconds(), cpu, strict=True))
+            # CPU seconds, unlike wall time, hardly depend on what else the machine runs:
+            # this process's (the pool's bookkeeping, or the LocalCluster's scheduler,
+            # nannies and client) and with its ended workers'.
             print(f"{runner.label}: {ended - started:.1f} s (start-up {ready - started:.1f} s, "
-                  f"cells {ended - ready:.1f} s; CPU of this process {cpu:.1f} s)", flush=True)
-            overall, cells = best.get(name, (math.inf, math.inf))
-            best[name] = (min(overall, ended - started), min(cells, ended - ready))
+                  f"cells {ended - ready:.1f} s); CPU {total:.1f} s, {own:.1f} s of it in "
+                  "this process", flush=True)
+            overall, cells, used = best.get(name, (math.inf, math.inf, math.inf))
+            best[name] = (min(overall, ended - started), min(cells, ended - ready),
+                          min(used, total))
             texts.setdefault(name, _csv_text(rows))
             if texts[name] != texts["pool"]:
                 raise HuygensError("the pool's and the LocalCluster's lock maps differ")
-    (pool_s, pool_cells), (dask_s, dask_cells) = best["pool"], best["cluster"]
-    print(f"LocalCluster / pool, best of {rounds}: {dask_s / pool_s:.3f} overall, "
-          f"{dask_cells / pool_cells:.3f} cells only; CSVs identical", flush=True)
+    ratios = [c / p for c, p in zip(best["cluster"], best["pool"], strict=True)]
+    print(f"LocalCluster / pool, best of {rounds}: wall {ratios[0]:.3f} overall, "
+          f"{ratios[1]:.3f} cells only; CPU {ratios[2]:.3f}; CSVs identical", flush=True)
     return rows, curve
+
+
+def _cpu_seconds() -> tuple[float, float]:
+    """(this process's CPU, that plus its ended and reaped children's), in seconds."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    mine = own.ru_utime + own.ru_stime
+    return mine, mine + children.ru_utime + children.ru_stime
 
 
 def _csv_text(rows: Sequence[dict[str, object]]) -> str:

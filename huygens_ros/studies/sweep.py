@@ -130,6 +130,10 @@ class DaskRunner:
             for batch in pending.batches():  # type: ignore[no-untyped-call]
                 for fut, results in batch:
                     yield from zip(members.pop(fut.key), results, strict=True)
+        except ImportError as exc:
+            # A worker of the user's cluster without this package (or another version).
+            raise SweepError(f"{self.label}: a worker cannot import {exc.name or exc}: "
+                             "install huygens_ros there") from None
         finally:
             pending.clear()  # type: ignore[no-untyped-call]
 
@@ -197,6 +201,13 @@ def connect(address: str, *, timeout: float = CONNECT_TIMEOUT) -> DaskRunner:
         if isinstance(exc, OSError | TimeoutError):
             reason = f"no scheduler reachable within {timeout:g} s"
         raise SweepError(f"--scheduler {address}: {reason}") from None
+    try:
+        # A cluster without workers would take the tasks and never run them.
+        client.wait_for_workers(1, timeout=timeout)
+    except (OSError, TimeoutError) as exc:
+        client.close()  # type: ignore[no-untyped-call]
+        raise SweepError(f"--scheduler {address}: no worker joined within {timeout:g} s"
+                         ) from exc
     return DaskRunner(client, cluster=None, label=f"Dask scheduler {address}")
 
 

@@ -151,6 +151,22 @@ def test_an_unreachable_scheduler_is_one_line_within_the_timeout(
     assert os.listdir(tmp_path) == []  # no journal of a sweep that never started
 
 
+def test_a_scheduler_without_workers_is_one_line_within_the_timeout(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with LocalCluster(n_workers=0, processes=True, host="127.0.0.1",  # type: ignore[no-untyped-call]
+                      dashboard_address=None, silence_logs=logging.ERROR) as empty:
+        code = lockmap.main(["--alpha", "7e-4", "7e-4", "1", "--eps", "1e-3", "1e-3", "1",
+                             "--periods", "300", "--scheduler", empty.scheduler_address,
+                             "--connect-timeout", "1", "--out", str(tmp_path)])
+        with Client(empty) as theirs:  # type: ignore[no-untyped-call]
+            # Still the user's, and still running: giving up closed only our client.
+            assert theirs.scheduler_info()["address"] == empty.scheduler_address
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert f"--scheduler {empty.scheduler_address}: no worker joined within 1 s" in err
+
+
 def test_workers_with_a_users_scheduler_is_a_usage_error(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
