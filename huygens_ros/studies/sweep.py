@@ -43,6 +43,14 @@ Row = dict[str, object]
 DASK_RETRIES = 2
 CONNECT_TIMEOUT = 10.0
 BATCHES_PER_THREAD = 32
+# Our LocalCluster's workers run nothing but cells: no sampling profiler (a thread taking
+# stacks every few milliseconds) and glibc's own trimming instead of Dask's aggressive
+# one (which returns and refaults the pages of every run's arrays); together a few per
+# cent of a cell's CPU.  A cluster given with --scheduler keeps its owner's settings.
+LOCAL_WORKER_CONFIG: dict[str, object] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+}
 
 
 class SweepError(HuygensError):
@@ -176,12 +184,14 @@ def dask_setup(worker: object) -> None:
 
 def local_cluster(*, workers: int) -> DaskRunner:
     """A LocalCluster of `workers` single-threaded processes on loopback, no dashboard."""
+    import dask
     from distributed import Client, LocalCluster
 
-    cluster = LocalCluster(  # type: ignore[no-untyped-call]
-        n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-        dashboard_address=None, silence_logs=logging.ERROR, preload=[__name__],
-    )
+    with dask.config.set(LOCAL_WORKER_CONFIG):  # read as the nannies start, passed on
+        cluster = LocalCluster(  # type: ignore[no-untyped-call]
+            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address=None, silence_logs=logging.ERROR, preload=[__name__],
+        )
     try:
         client = Client(cluster)  # type: ignore[no-untyped-call]
     except BaseException:
