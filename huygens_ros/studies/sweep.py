@@ -120,11 +120,12 @@ class DaskRunner:
         from distributed import as_completed as dask_completed
 
         run = uuid.uuid4().hex[:12]  # keys unique per sweep: never reuse another's results
-        size = self._batch_size(len(tasks))
         members: dict[str, range] = {}
         futures = []
         for start, stop in _runs_of_same_function(tasks):
-            fn = tasks[start][0]
+            # Batched per function: a few slow tasks of another kind (the lock map's
+            # boundary curve) must not all land in one batch on one worker.
+            fn, size = tasks[start][0], self._batch_size(stop - start)
             spans = [range(k, min(k + size, stop)) for k in range(start, stop, size)]
             keys = [f"{fn.__name__}-{run}-{span.start}" for span in spans]
             arglists = [[tasks[k][1] for k in span] for span in spans]
