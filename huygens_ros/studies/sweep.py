@@ -191,7 +191,12 @@ def local_cluster(*, workers: int) -> DaskRunner:
     with dask.config.set(LOCAL_WORKER_CONFIG):  # read as the nannies start, passed on
         cluster = LocalCluster(  # type: ignore[no-untyped-call]
             n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-            dashboard_address=None, silence_logs=logging.ERROR, preload=[__name__],
+            # No dashboard; the scheduler's small HTTP server (health, metrics) on a free
+            # loopback port, not on 8787, which another cluster may hold.
+            dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+            # Errors of a task reach the sweep as its exception; what Dask logs besides
+            # (a heartbeat that fails while Ctrl-C closes the cluster) is not the user's.
+            silence_logs=logging.CRITICAL, preload=[__name__],
         )
     try:
         client = Client(cluster)  # type: ignore[no-untyped-call]

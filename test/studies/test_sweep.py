@@ -214,6 +214,12 @@ def _session_pids(sid: int) -> list[int]:
     return pids
 
 
+def _default_ctrl_c() -> None:
+    # A test run started in the background of a shell inherits SIGINT ignored; the sweep
+    # would rightly keep ignoring it.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 # Ctrl-C in a terminal reaches the whole process group (the workers too); a kill -9 only
 # the sweep's process, whose workers must not outlive it.
 INTERRUPTS = [
@@ -228,7 +234,7 @@ def test_an_interrupted_sweep_resumes(reference: bytes, tmp_path: Path, where: l
                                       stop: signal.Signals, to_group: bool) -> None:
     cmd = [RIG, "lockmap", *GRID, *where, "--workers", "2", "--out", str(tmp_path)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_default_ctrl_c)
     try:
         wait_for(lambda: journal_cells(tmp_path) >= 3 or proc.poll() is not None, 120.0,
                  "three cells journaled")
@@ -244,14 +250,14 @@ def test_an_interrupted_sweep_resumes(reference: bytes, tmp_path: Path, where: l
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     kept = journal_cells(tmp_path)
+    if stop == signal.SIGINT:
+        assert proc.returncode == 130, err
+        assert "Traceback" not in err, err
+        assert f"interrupted: {kept} of {CELLS} cells kept" in err, err
+    else:
+        assert proc.returncode == -signal.SIGKILL, err
     assert 3 <= kept < CELLS
     assert not (tmp_path / "lockmap.csv").exists()
-    if stop == signal.SIGINT:
-        assert proc.returncode == 130
-        assert "Traceback" not in err
-        assert f"interrupted: {kept} of {CELLS} cells kept" in err
-    else:
-        assert proc.returncode == -signal.SIGKILL
 
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=300.0)
     assert again.returncode == 0, again.stderr
