@@ -395,8 +395,8 @@ def cmd_play(args: argparse.Namespace) -> int:
             nodes[name]["flow_lead"] = PLAY_LEAD
     env = {}
     if "RMW_FASTRTPS_PUBLICATION_MODE" not in os.environ:
-        # The player needs throughput, not latency: asynchronous sends (measured: 2870
-        # against 2540 periods/s into the analyzer) unless the user chose a mode.
+        # The player needs throughput, not latency: asynchronous sends (docs/SPEED.md)
+        # unless the user chose a mode.
         env["player"] = {"RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS"}
     roles = (Roles("analyzer", {"player": ()}) if args.analyze
              else Roles("player", finite=not args.loop))

@@ -422,7 +422,7 @@ def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
     while not node.finished():
         got = node.taps.take()
         # Events (a lost clock, a new listener) come through the executor: when idle, or
-        # every 10 ms when busy (an empty spin_once costs ~60 us here).  Neither waits
+        # every 10 ms when busy (an empty spin_once is not free: docs/SPEED.md).  Neither waits
         # long for the other; flow control gives the analyzer 100 s of slack.
         now = time.monotonic()
         if not got or now >= events_due:

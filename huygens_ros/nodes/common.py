@@ -139,8 +139,8 @@ def spin(executor, node: Node, timeout: float) -> None:  # noqa: ANN001
 class RawTaps:
     """Subscriptions the node reads from rcl itself, many messages per wake-up.
 
-    The executor hands over one message per spin_once (about 35 us here, most of it its
-    own machinery); a direct take costs a few us.  Their events (liveliness) still go
+    The executor hands over one message per spin_once, most of its cost its own
+    machinery; a direct take costs a fraction of that (docs/SPEED.md).  Their events (liveliness) still go
     through the executor, as the node's waitables.  The readers are ordinary DDS
     subscriptions of this node, visible in the graph like any other.
     """
