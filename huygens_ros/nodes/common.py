@@ -140,9 +140,9 @@ class RawTaps:
     """Subscriptions the node reads from rcl itself, many messages per wake-up.
 
     The executor hands over one message per spin_once, most of its cost its own
-    machinery; a direct take costs a fraction of that (docs/SPEED.md).  Their events (liveliness) still go
-    through the executor, as the node's waitables.  The readers are ordinary DDS
-    subscriptions of this node, visible in the graph like any other.
+    machinery; a direct take costs a fraction of that (docs/SPEED.md).  Their events
+    (liveliness) still go through the executor, as the node's waitables.  The readers are
+    ordinary DDS subscriptions of this node, visible in the graph like any other.
     """
 
     def __init__(self, node: Node) -> None:
