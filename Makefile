@@ -12,6 +12,7 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml $
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -r requirements-dev.txt
+	rm -rf build  # setuptools reuses it: a module since removed would be installed again
 	$(BIN)/python -m pip install --quiet --no-deps --force-reinstall .
 	touch $(STAMP)
 

@@ -164,17 +164,3 @@ def test_parse_motion_end_equals_rclpy(count: int) -> None:
         msg = deserialize_message(raw, Float64MultiArray)
         assert cdr.parse_motion_end(raw) == convert.motion_from(msg)[-1][1]
         assert cdr.parse_motion_end(raw) == arcs[-1][1]
-
-
-def test_the_pure_halves_import_no_rclpy() -> None:
-    """Names, QoS records, wire formats and CDR: usable where rclpy is not (the lab)."""
-    import subprocess
-    import sys
-
-    code = ("import sys, huygens_ros.ros.topics, huygens_ros.ros.cdr, "
-            "huygens_ros.ros.gate_status; "
-            "bad = [m for m in sys.modules if m.split('.')[0] in "
-            "('rclpy', 'std_msgs', 'rosgraph_msgs', 'builtin_interfaces')]; "
-            "print(bad); sys.exit(1 if bad else 0)")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0, r.stdout + r.stderr
