@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from param_helpers import refused, write
 
 from huygens_ros.errors import ConfigError, ParameterError
 from huygens_ros.ros import config
@@ -36,22 +37,6 @@ analyzer:
     window: 200
     use_sim_time: true
 """
-
-
-def write(tmp_path: Path, text: str) -> Path:
-    path = tmp_path / "params.yaml"
-    path.write_text(text)
-    return path
-
-
-def bad(tmp_path: Path, text: str, *words: str, clocks: int = 2) -> str:
-    path = write(tmp_path, text)
-    with pytest.raises(ConfigError) as e:
-        config.load(path, clocks)
-    message = str(e.value)
-    for w in words:
-        assert w in message, message
-    return message
 
 
 # -- good files -----------------------------------------------------------------------------
@@ -116,7 +101,7 @@ def test_a_missing_file_is_named(tmp_path: Path) -> None:
 
 def test_invalid_yaml_gives_its_line(tmp_path: Path) -> None:
     text = "clock_1:\n  ros__parameters:\n    omega: 4.5\n    mu: [0.1, 0.2\n  oops: 1\n"
-    bad(tmp_path, text, "not valid YAML", "line 5")
+    refused(tmp_path, text, "not valid YAML", "line 5")
 
 
 def test_a_directory_cannot_be_read(tmp_path: Path) -> None:
@@ -126,12 +111,13 @@ def test_a_directory_cannot_be_read(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("text", ["- clock_1\n- clock_2\n", "42\n", "just words\n"])
 def test_the_top_level_must_be_a_mapping(tmp_path: Path, text: str) -> None:
-    bad(tmp_path, text, "top level")
+    refused(tmp_path, text, "top level")
 
 
 @pytest.mark.parametrize("node", ["clock_3", "clock_0", "photogates", "clock"])
 def test_an_unknown_section_is_named(tmp_path: Path, node: str) -> None:
-    bad(tmp_path, f"{node}:\n  ros__parameters:\n    seed: 1\n", f"'{node}'", "unknown section")
+    refused(tmp_path, f"{node}:\n  ros__parameters:\n    seed: 1\n", f"'{node}'",
+            "unknown section")
 
 
 def test_a_third_clock_is_known_when_there_are_three(tmp_path: Path) -> None:
@@ -145,17 +131,17 @@ def test_a_third_clock_is_known_when_there_are_three(tmp_path: Path) -> None:
      "clock_1:\n  ros__parameters:\n    omega: 4.5\n  extra: 1\n", "clock_1: [1, 2]\n"],
 )
 def test_a_section_must_hold_only_ros_parameters(tmp_path: Path, section: str) -> None:
-    bad(tmp_path, section, "'clock_1'", "ros__parameters")
+    refused(tmp_path, section, "'clock_1'", "ros__parameters")
 
 
 def test_ros_parameters_must_be_a_mapping(tmp_path: Path) -> None:
-    bad(tmp_path, "photogate:\n  ros__parameters: [1, 2]\n", "photogate", "mapping")
+    refused(tmp_path, "photogate:\n  ros__parameters: [1, 2]\n", "photogate", "mapping")
 
 
 @pytest.mark.parametrize(("node", "name"), [("clock_1", "omgea"), ("photogate", "omega"),
                                             ("analyzer", "gate")])
 def test_an_unknown_parameter_is_named(tmp_path: Path, node: str, name: str) -> None:
-    bad(tmp_path, f"{node}:\n  ros__parameters:\n    {name}: 1.0\n", f"'{name}'", f"'{node}'")
+    refused(tmp_path, f"{node}:\n  ros__parameters:\n    {name}: 1.0\n", f"'{name}'", f"'{node}'")
 
 
 @pytest.mark.parametrize(
@@ -167,14 +153,14 @@ def test_an_unknown_parameter_is_named(tmp_path: Path, node: str, name: str) -> 
      ("photogate", "timing_uncertainty", "true")],
 )
 def test_a_wrong_type_is_named(tmp_path: Path, node: str, name: str, value: str) -> None:
-    message = bad(tmp_path, f"{node}:\n  ros__parameters:\n    {name}: {value}\n",
+    message = refused(tmp_path, f"{node}:\n  ros__parameters:\n    {name}: {value}\n",
                   f"'{node}.{name}'", "must be a")
     want = {**config.CLOCK_PARAMS, **config.PHOTOGATE_PARAMS, **config.ANALYZER_PARAMS}[name]
     assert want.__name__ in message
 
 
 def test_a_wrong_type_in_the_wildcard_is_named(tmp_path: Path) -> None:
-    bad(tmp_path, "/**:\n  ros__parameters:\n    omega: fast\n", "omega", "must be a")
+    refused(tmp_path, "/**:\n  ros__parameters:\n    omega: fast\n", "omega", "must be a")
 
 
 # -- the clock's values ---------------------------------------------------------------------

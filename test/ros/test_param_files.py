@@ -14,29 +14,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from param_helpers import refused, write
 
-from huygens_ros.errors import ConfigError, HuygensError
+from huygens_ros.errors import HuygensError
 from huygens_ros.ros import config
 
 RIG = str(Path(sys.executable).parent / "huygens-rig")
 LIMIT = 1 << 30  # address space for a refused file's run: a bounded reader needs far less
-
-
-def write(tmp_path: Path, text: str, name: str = "params.yaml") -> Path:
-    path = tmp_path / name
-    path.write_text(text)
-    return path
-
-
-def refused(tmp_path: Path, text: str, *words: str, clocks: int = 2) -> str:
-    path = write(tmp_path, text)
-    with pytest.raises(ConfigError) as e:
-        config.load(path, clocks)
-    message = str(e.value)
-    assert "\n" not in message and str(path) in message, message
-    for w in words:
-        assert w in message, message
-    return message
 
 
 def rig_refuses(config_path: str, *words: str) -> str:
