@@ -99,6 +99,7 @@ class AnalyzerNode(Node):
         measured = bool(json.loads(self.run_info).get("measured"))
         self.order = Sequencer(n, gated=self.with_photogate, watch_stops=not measured)
         self.acks = Acks(self.lead)
+        self._matched = not self.playback
         self._moved = True  # motion or photogate progress since the last tick
         self.reported = False
         self.started = time.monotonic()
@@ -353,7 +354,7 @@ class AnalyzerNode(Node):
             self.get_logger().info(progress_line(
                 kicks=self.clocks.impacts[0], sim=self.clocks.end, elapsed=now - self.started,
                 delay=self.analysis.last_delay))
-        if not self._moved:
+        if not self._moved or not self._player_matched():
             return
         self._moved = False
         mark = self.watermark()
@@ -361,12 +362,23 @@ class AnalyzerNode(Node):
             ns = convert.ns_ceil(mark)
             self._publish(topics.ACK, convert.int_msg(ns), ns)
 
+    def _player_matched(self) -> bool:
+        """Playback: every topic the player will send has matched this reader.  The player
+        sends nothing before the first ack, so nothing it sends is lost to a match still
+        under way (its own count of readers is the writer's side only)."""
+        if self._matched:
+            return True
+        self._matched = all(self.taps.matched(t) for t in self.expect
+                            if t in self.taps.by_topic)
+        return self._matched
+
     def missing(self) -> dict[str, tuple[int, int]]:
         """Playback: topics still short of what the player said it would send (got, of)."""
         return missing(self.expect, self.counts)
 
     def player_gone(self) -> bool:
-        return all(self.count_publishers(t) == 0 for t in self.expect)
+        # A player not yet seen is starting, not gone (its start takes seconds under load).
+        return self._matched and all(self.count_publishers(t) == 0 for t in self.expect)
 
     def finished(self) -> bool:
         if self.missing():

@@ -154,6 +154,7 @@ class RawTaps:
         self.taps: list[tuple[Any, type, Callable[[bytes], None]]] = []
         self.late: list[tuple[Any, type, Callable[[bytes], None]]] = []
         self.handlers: list[Any] = []
+        self.by_topic: dict[str, Any] = {}
         self._wait_set: Any = None
 
     def add(self, msg_type: type, topic: str, callback: Callable[[bytes], None],
@@ -167,12 +168,19 @@ class RawTaps:
             handle: Any = self._rclpy.Subscription(
                 self.node.handle, msg_type, topic, qos.get_c_qos_profile(), None)  # type: ignore[attr-defined]
         (self.late if last else self.taps).append((handle, msg_type, callback))
+        self.by_topic[topic] = handle
         self._wait_set = None
         if events is not None:  # SubscriptionEventCallbacks, handled as create_subscription does
             for h in events.create_event_handlers(  # type: ignore[attr-defined]
                     self.node.default_callback_group, handle, topic):
                 self.node.add_waitable(h)
                 self.handlers.append(h)
+
+    def matched(self, topic: str) -> bool:
+        """Whether this reader has matched a writer of `topic` (not merely seen one in the
+        graph): a volatile reader drops what a writer sent before the match."""
+        handle = self.by_topic.get(topic)
+        return handle is not None and int(handle.get_publisher_count()) > 0
 
     def take(self, limit: int = 256) -> int:
         """Hand every waiting message to its callback, topic by topic `limit` at a time.

@@ -132,6 +132,13 @@ def loop(node: PlayerNode, executor: Executor) -> int:
         if time.monotonic() > deadline:
             node.get_logger().error("the analyzer never subscribed")
             return 3
+    # The analyzer's first ack says its readers have matched all of ours: anything sent
+    # before that could be dropped by a reader still matching.
+    while node.with_analyzer and node.ack == -INF:
+        spin(executor, node, 0.01)
+        if time.monotonic() > deadline:
+            node.get_logger().error("the analyzer never acknowledged the player's topics")
+            return 3
     # The C publishers themselves: rclpy's publish() only checks the type again (~10 % of
     # the player's time, which bounds playback speed).
     send = {t: p.handle.publish_raw for t, p in node.pubs.items()}
@@ -155,7 +162,10 @@ def loop(node: PlayerNode, executor: Executor) -> int:
                 spin(executor, node, 0.0)
         if not node.loop:
             break
-    flush_publishers(node.pubs.values(), seconds=5.0)
+    # An analyzer counts every message: wait for its reader to have them all (a stop signal
+    # or its going away ends the wait early).
+    flush_publishers(node.pubs.values(), seconds=node.startup_timeout if node.with_analyzer
+                     else 5.0)
     return 0
 
 
