@@ -53,7 +53,8 @@ def core_params(values: Values) -> ClockParams:
         omega=values.number("omega"), mu=values.number("mu"), h=values.number("h"),
         initial_phase=values.number("initial_phase"),
         amplitude=amplitude if amplitude > 0.0 else None, noise=values.number("noise"),
-        stop_at_period=values.integer("stop_at_period"), stop_mode=stop_mode(values))
+        stop_at_period=values.integer("stop_at_period"), stop_mode=stop_mode(values),
+        noise_common=values.number("noise_common"))
 
 
 def stop_mode(values: Values) -> StopMode:

@@ -179,6 +179,10 @@ CLOCK: tuple[Param, ...] = (
           constraint="0 or > 4*mu/omega, what one swing loses to friction"),
     Param("noise", "double", _CORE.noise, "rho, phase noise per cycle on the phase difference "
           "(paper: 0.093)", unit="rad per cycle", range=NON_NEGATIVE),
+    Param("noise_common", "double", _CORE.noise_common, "std of a phase rotation common to "
+          "every clock: the n-th draw of one stream of the seed, in each clock's n-th cycle "
+          "(a disturbance of the wall or the drive felt by all)", unit="rad per cycle",
+          range=NON_NEGATIVE, note="0 = none"),
     replace(SEED, meaning="noise seed; each clock draws its own stream from (seed, index)"),
     Param("stop_at_period", "integer", _CORE.stop_at_period, "stop after this many kicks",
           range=Range(0), note="0 = never"),

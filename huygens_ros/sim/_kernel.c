@@ -16,7 +16,7 @@
 #include <stdint.h>
 #include <stdlib.h>
 
-#define HK_ABI 3
+#define HK_ABI 4
 
 enum { HK_OK = 0, HK_FULL_IMPACTS = 1, HK_FULL_PHASE = 2, HK_NOISE = 3,
        HK_SIM_ERROR = -1, HK_NOMEM = -2, HK_TOO_LONG = -3 };
@@ -135,12 +135,12 @@ static double py_hypot(double a, double b)
 
 /* -- Pendulum ----------------------------------------------------------------------- */
 typedef struct {
-    double omega, mu, h, c, loss, sigma;
+    double omega, mu, h, c, loss, sigma, sigma_c;
     double t, theta, R, q_rest, noise;
     int64_t cycles;
-    int resting, held, driven, starved;
-    const double *draws;
-    int64_t n_draws, draw_i;
+    int resting, held, driven, starved; /* starved: 1 own stream, 2 common stream short */
+    const double *draws, *cdraws;
+    int64_t n_draws, draw_i, n_cdraws, cdraw_i;
 } Pend;
 
 static double draw(Pend *p)
@@ -151,6 +151,28 @@ static double draw(Pend *p)
         return 5e-324;
     }
     z = p->sigma * p->draws[p->draw_i++];
+    if (z == 0.0) z = 5e-324;
+    m = z < NOISE_CAP ? z : NOISE_CAP;
+    return m > -NOISE_CAP ? m : -NOISE_CAP;
+}
+
+/* Pendulum._rotation: the own draw plus the common stream's draw of this cycle. */
+static double rotation(Pend *p)
+{
+    double z, m;
+    if (p->sigma_c == 0.0) return draw(p);
+    if (p->cdraw_i >= p->n_cdraws) {
+        p->starved = 2;
+        return 5e-324;
+    }
+    z = p->sigma_c * p->cdraws[p->cdraw_i++];
+    if (p->sigma > 0.0) {
+        if (p->draw_i >= p->n_draws) {
+            p->starved = 1;
+            return 5e-324;
+        }
+        z = p->sigma * p->draws[p->draw_i++] + z;
+    }
     if (z == 0.0) z = 5e-324;
     m = z < NOISE_CAP ? z : NOISE_CAP;
     return m > -NOISE_CAP ? m : -NOISE_CAP;
@@ -255,7 +277,7 @@ static void wrap(Pend *p)
 {
     p->theta = 0.0;
     p->cycles += 1;
-    if (p->sigma > 0.0) p->noise = draw(p);
+    if (p->sigma > 0.0 || p->sigma_c > 0.0) p->noise = rotation(p);
 }
 
 static int advance(Pend *p, double t)
@@ -468,15 +490,18 @@ double hk_floor(int64_t periods)
 }
 
 /* One Wall.run.
- * dpar: n x 11 (omega mu h c loss sigma t theta R q_rest noise); ipar: n x 6 (cycles
+ * dpar: n x 12 (omega mu h c loss sigma t theta R q_rest noise sigma_c); ipar: n x 6 (cycles
  * resting held driven stop_at_period stop_mode, 1 = run_down).  alpha, delay: n x n,
- * [receiver][sender].  draws + draw_off/draw_len: each clock's unused normal stream.
+ * [receiver][sender].  draws + draw_off/draw_len: each clock's unused normal stream;
+ * cdraws + cdraw_off/cdraw_len: each clock's unused part of the common stream.
  * periods 0 = None; until = inf for None.  Outputs: impacts in order (kick time, stamp,
- * clock), phase rows, counts = (impacts, phase rows, starved clock), stopped, end, and
+ * clock), phase rows, counts = (impacts, phase rows, starved stream: the clock, plus n
+ * for its common stream), stopped, end, and
  * unless NULL the final states, n x 9 (t theta R q_rest noise cycles resting held driven). */
 int hk_run(int n, const double *dpar, const int64_t *ipar, const double *alpha,
            const double *delay, const double *draws, const int64_t *draw_off,
-           const int64_t *draw_len, int64_t periods, double until, double period0,
+           const int64_t *draw_len, const double *cdraws, const int64_t *cdraw_off,
+           const int64_t *cdraw_len, int64_t periods, double until, double period0,
            int64_t imp_cap, double *kick_t, int64_t *imp_stamp, int32_t *imp_clock,
            int64_t phase_cap, double *phase, int64_t *counts, double *stopped,
            double *end_out, double *final)
@@ -495,15 +520,17 @@ int hk_run(int n, const double *dpar, const int64_t *ipar, const double *alpha,
         goto done;
     }
     for (i = 0; i < n; i++) {
-        const double *d = dpar + 11 * i;
+        const double *d = dpar + 12 * i;
         const int64_t *q = ipar + 6 * i;
         Pend *p = &P[i];
         p->omega = d[0]; p->mu = d[1]; p->h = d[2]; p->c = d[3]; p->loss = d[4];
         p->sigma = d[5]; p->t = d[6]; p->theta = d[7]; p->R = d[8]; p->q_rest = d[9];
-        p->noise = d[10];
+        p->noise = d[10]; p->sigma_c = d[11];
         p->cycles = q[0]; p->resting = (int)q[1]; p->held = (int)q[2]; p->driven = (int)q[3];
         p->draws = draws + draw_off[i];
         p->n_draws = draw_len[i];
+        p->cdraws = cdraws + cdraw_off[i];
+        p->n_cdraws = cdraw_len[i];
         next_kick[i] = next_kick_time(p);
         stopped[i] = INFINITY;
     }
@@ -575,7 +602,7 @@ int hk_run(int n, const double *dpar, const int64_t *ipar, const double *alpha,
     goto done;
 starved:
     rc = HK_NOISE;
-    counts[2] = i;
+    counts[2] = P[i].starved == 2 ? i + n : i;
 done:
     if (final && P)
         for (i = 0; i < n; i++) {

@@ -22,9 +22,9 @@ import numpy as np
 from huygens_ros.errors import ParameterError
 from huygens_ros.sim import wall as _wall
 from huygens_ros.sim.params import ClockParams, WallParams
-from huygens_ros.sim.pendulum import _NOISE_BLOCK, INF, Pendulum, clock_rng
+from huygens_ros.sim.pendulum import _NOISE_BLOCK, INF, Pendulum, clock_rng, common_rng
 
-_ABI = 3
+_ABI = 4
 _OK, _FULL_IMPACTS, _FULL_PHASE, _NOISE, _SIM_ERROR, _TOO_LONG = 0, 1, 2, 3, -1, -3
 # Past ~9.2e9 s a stamp in ns leaves int64 (the kernel checks): such runs, and any too big
 # to hold in memory anyway, are left to Python's big integers.
@@ -44,10 +44,10 @@ def _load() -> ctypes.CDLL | None:
         except (OSError, AttributeError):
             continue
         p, i64, d = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
-        # hk_run's signature: n; dpar, ipar, alpha, delay, draws, draw_off, draw_len;
-        # periods, until, period0; imp_cap, kick_t, imp_stamp, imp_clock; phase_cap,
-        # phase, counts, stopped, end_out, final.
-        fn.argtypes = [ctypes.c_int, *[p] * 7, i64, d, d, i64, p, p, p, i64, *[p] * 5]
+        # hk_run's signature: n; dpar, ipar, alpha, delay, draws, draw_off, draw_len,
+        # cdraws, cdraw_off, cdraw_len; periods, until, period0; imp_cap, kick_t,
+        # imp_stamp, imp_clock; phase_cap, phase, counts, stopped, end_out, final.
+        fn.argtypes = [ctypes.c_int, *[p] * 10, i64, d, d, i64, p, p, p, i64, *[p] * 5]
         fn.restype = ctypes.c_int
         lib.hk_math.argtypes = [i64, p, p, p, p, p]
         lib.hk_math.restype = None
@@ -74,10 +74,11 @@ def _check_run(periods: int | None, until: float | None) -> None:
 
 
 class _Noise:
-    """One clock's normal stream past the draws its Pendulum already made."""
+    """One normal stream (a clock's own, or its copy of the common one) past the draws its
+    Pendulum already made."""
 
-    def __init__(self, seed: int, index: int, used: int, need: int) -> None:
-        self.rng = clock_rng(seed, index)
+    def __init__(self, rng: np.random.Generator, used: int, need: int) -> None:
+        self.rng = rng
         self.used = used
         self.draws = np.empty(0)
         self.extend(need)
@@ -131,16 +132,18 @@ def _kernel_run(
     # Kicks expected in the span; a stopped clock kicks less, an undriven one wraps instead.
     expect = [int(span * p.omega / (2.0 * math.pi)) + 64 for p in w.pendulums]
     noise = _noise_streams(w.pendulums, seed, expect)
+    common = _common_streams(w.pendulums, seed, expect)
     imp_cap = sum(expect)
     phase_cap = expect[0] if periods is None else min(int(periods), expect[0])
     imp_max, phase_max = _GROWTH * imp_cap, _GROWTH * phase_cap
     while True:
         out = _Outputs(inputs.n, imp_cap, phase_cap)
-        rc = _call(inputs, _Draws(noise), out, final)
+        rc = _call(inputs, _Draws(noise), _Draws(common), out, final)
         if rc == _OK:
             return rc, out.run(until)
         if rc == _NOISE:
-            z = noise[int(out.counts[2])]
+            short = int(out.counts[2])
+            z = noise[short] if short < inputs.n else common[short - inputs.n]
             assert z is not None
             z.extend(2 * z.available)
         elif rc == _FULL_IMPACTS and imp_cap < imp_max:
@@ -165,9 +168,17 @@ def _noise_streams(pend: Sequence[Pendulum], seed: int,
                    expect: Sequence[int]) -> list[_Noise | None]:
     return [
         # A Pendulum with noise and theta < pi drew its first value in __init__.
-        _Noise(seed, i, int(p.theta < math.pi), expect[i]) if p.sigma > 0.0 else None
+        _Noise(clock_rng(seed, i), int(p.theta < math.pi), expect[i]) if p.sigma > 0.0
+        else None
         for i, p in enumerate(pend)
     ]
+
+
+def _common_streams(pend: Sequence[Pendulum], seed: int,
+                    expect: Sequence[int]) -> list[_Noise | None]:
+    # Every Pendulum with common noise took cycle 0's draw in __init__, applied or not.
+    return [_Noise(common_rng(seed), 1, expect[i]) if p.sigma_c > 0.0 else None
+            for i, p in enumerate(pend)]
 
 
 class _Inputs:
@@ -178,7 +189,8 @@ class _Inputs:
         self.n = len(pend)
         self.dpar = np.array(
             [
-                [p.omega, p.mu, p.h, p.c, p.loss, p.sigma, p.t, p.theta, p.R, p.q_rest, p.noise]
+                [p.omega, p.mu, p.h, p.c, p.loss, p.sigma, p.t, p.theta, p.R, p.q_rest, p.noise,
+                 p.sigma_c]
                 for p in pend
             ]
         )
@@ -243,7 +255,8 @@ class _Outputs:
         )
 
 
-def _call(inp: _Inputs, draws: _Draws, out: _Outputs, final: np.ndarray | None) -> int:
+def _call(inp: _Inputs, draws: _Draws, common: _Draws, out: _Outputs,
+          final: np.ndarray | None) -> int:
     """One hk_run over the arrays, in the order of its C signature."""
     assert _LIB is not None
     return int(_LIB.hk_run(
@@ -255,6 +268,9 @@ def _call(inp: _Inputs, draws: _Draws, out: _Outputs, final: np.ndarray | None) 
         draws.values.ctypes.data,
         draws.offset.ctypes.data,
         draws.length.ctypes.data,
+        common.values.ctypes.data,
+        common.offset.ctypes.data,
+        common.length.ctypes.data,
         inp.periods,
         inp.until,
         inp.reference_period,

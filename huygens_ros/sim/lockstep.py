@@ -48,7 +48,7 @@ from enum import IntEnum
 from huygens_ros.errors import ParameterError
 from huygens_ros.sim.motion import Arc
 from huygens_ros.sim.params import ClockParams
-from huygens_ros.sim.pendulum import INF, NOISE_CAP, TWO_PI, Pendulum, clock_rng
+from huygens_ros.sim.pendulum import INF, NOISE_CAP, TWO_PI, Pendulum, clock_rng, common_rng
 from huygens_ros.sim.wall import arrival_time, stamp_ns
 
 NEVER = -1
@@ -159,7 +159,7 @@ class ClockProcess:
         self.i, self.n, self.params = index, n, params
         self.alpha = [float(a) for a in alpha]  # alpha[j]: j's kick changes my velocity by -a
         self.delay = [float(d) for d in delay]  # delay[j]: travel time from j to me
-        self.pendulum = Pendulum(params, rng=clock_rng(seed, index))
+        self.pendulum = Pendulum(params, rng=clock_rng(seed, index), common=common_rng(seed))
         self.periods = int(periods)
         self.reference_period = float(reference_period)
         self.pending: list[tuple[float, int, float]] = []
@@ -179,7 +179,7 @@ class ClockProcess:
         # them a status follows every step, as the explicit protocol alone requires.
         self.wall_delay = None if wall_delay is None else [
             [float(d) for d in row] for row in wall_delay]
-        free = (TWO_PI - NOISE_CAP if params.noise > 0.0 else TWO_PI) / params.omega
+        free = (TWO_PI - NOISE_CAP if self.pendulum.noisy else TWO_PI) / params.omega
         self.lookahead = max(0, math.floor(free * 1e9) - _MARGIN_NS)
         self.recent: list[deque[int]] = [deque(maxlen=_RECENT) for _ in range(n)]
         self.forgotten = [-1] * n  # latest stamp pushed out of recent[k]

@@ -70,6 +70,9 @@ class ClockParams:
         each clock draws N(0, (rho/sqrt 2)^2) once per cycle, see :mod:`huygens_ros.sim.pendulum`.
     stop_at_period: after this many kicks the clock stops (0 = never).
     stop_mode: "hold" (pendulum held at rest) or "run_down" (escapement stops driving).
+    noise_common: std (rad per cycle) of a rotation common to every clock of the wall: the
+        n-th draw of one stream of the run seed, added at pi of each clock's n-th cycle to
+        its own draw (a disturbance of the wall or of the drive felt by all; docs/PHYSICS.md).
     """
 
     omega: float = PAPER_OMEGA
@@ -80,6 +83,7 @@ class ClockParams:
     noise: float = 0.0
     stop_at_period: int = 0
     stop_mode: StopMode = "hold"
+    noise_common: float = 0.0
 
     def __post_init__(self) -> None:
         if _finite("omega", self.omega) <= 0.0:
@@ -93,6 +97,8 @@ class ClockParams:
             raise ParameterError("amplitude", self.amplitude, "> 0 (or unset for v_f)")
         if _finite("noise", self.noise) < 0.0:
             raise ParameterError("noise", self.noise, ">= 0 rad per cycle")
+        if _finite("noise_common", self.noise_common) < 0.0:
+            raise ParameterError("noise_common", self.noise_common, ">= 0 rad per cycle")
         if int(self.stop_at_period) != self.stop_at_period or self.stop_at_period < 0:
             raise ParameterError("stop_at_period", self.stop_at_period, "an integer >= 0")
         if self.stop_mode not in STOP_MODES:
@@ -193,6 +199,7 @@ class ClockOptions(TypedDict, total=False):
     noise: float
     stop_at_period: int
     stop_mode: StopMode
+    noise_common: float
 
 
 def detuned_pair(

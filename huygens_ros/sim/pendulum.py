@@ -11,7 +11,8 @@ and the radius R.  theta alone says which arc we are on:
 
 Boundaries: pi/2 and 3pi/2 are turning points (friction changes side, so R loses
 2*mu/omega and theta is unchanged); 2pi is the escapement (R -> sqrt(R^2 + h^2)).
-Phase noise, when on, is applied at pi, mid-swing and far from every other boundary.
+Phase noise, when on, is applied at pi, mid-swing and far from every other boundary: the
+clock's own draw, plus the wall's common draw of this cycle number (``noise_common``).
 No step size appears anywhere: every event time is a closed form.
 """
 
@@ -33,24 +34,30 @@ INF = math.inf
 # Keeps a noise rotation inside the middle arc (a 17-sigma draw at the paper's rho).
 NOISE_CAP = HALF_PI * (1.0 - 1e-9)
 _NOISE_BLOCK = 1024
+# The common stream's second seed word: no clock has this index (clock_rng's).
+COMMON_TAG = 2**32 - 1
 
 
 class Pendulum:
     """Exact event-driven state of one clock.
 
     The state is kept at the last event only: (t, theta, R) plus the noise rotation still
-    due at pi in this cycle.  Turning points between events are closed forms, so a free
-    cycle costs one kick.  ``kick`` and ``impulse`` are the only events; the wall orders
-    them (kicks before impulses at one instant).
+    due at pi in this cycle.  `rng` is the clock's own noise stream; `common` the wall's
+    (:func:`common_rng`), of which cycle n takes draw n, so every clock, in whatever
+    process, gets the same rotation in its n-th cycle.  Turning points between events are
+    closed forms, so a free cycle costs one kick.  ``kick`` and ``impulse`` are the only
+    events; the wall orders them (kicks before impulses at one instant).
     """
 
     __slots__ = (
         "omega", "mu", "h", "c", "loss", "t", "theta", "R", "cycles", "resting", "q_rest",
-        "held", "driven", "sigma", "_rng", "_draws", "_draw_i", "noise", "trace",
+        "held", "driven", "sigma", "_rng", "_draws", "_draw_i", "noise", "trace", "sigma_c",
+        "_crng", "_cdraws", "_cdraw_i",
     )
 
     def __init__(
-        self, params: ClockParams, *, rng: np.random.Generator | None = None, t0: float = 0.0
+        self, params: ClockParams, *, rng: np.random.Generator | None = None,
+        common: np.random.Generator | None = None, t0: float = 0.0,
     ) -> None:
         self.omega = params.omega
         self.mu = params.mu
@@ -67,6 +74,10 @@ class Pendulum:
         self._rng = rng if rng is not None else np.random.default_rng(0)
         self._draws = np.empty(0)
         self._draw_i = 0
+        self.sigma_c = params.noise_common
+        self._crng = common if common is not None or self.sigma_c == 0.0 else common_rng(0)
+        self._cdraws = np.empty(0)
+        self._cdraw_i = 0
         self.noise = 0.0  # rotation still due at pi in this cycle (0: none or done)
         self.trace: list[tuple[float, float, float, float]] | None = None
         radius = params.amplitude if params.amplitude is not None else params.v_f
@@ -79,18 +90,48 @@ class Pendulum:
         self.R = radius - turnings * self.loss
         if self.R <= 0.0:
             raise SimulationError("initial amplitude too small: the pendulum is at rest")
-        if self.sigma > 0.0 and theta < PI:
-            self.noise = self._draw()
+        if theta < PI and self.noisy:
+            self.noise = self._rotation()
+        elif self.sigma_c > 0.0:
+            self._common_draw()  # cycle 0's common rotation is behind this start
 
     # -- noise --------------------------------------------------------------------------
-    def _draw(self) -> float:
+    def _own(self) -> float:
         if self._draw_i >= len(self._draws):
             self._draws = self._rng.standard_normal(_NOISE_BLOCK)
             self._draw_i = 0
-        z = self.sigma * float(self._draws[self._draw_i])
+        z = float(self._draws[self._draw_i])
         self._draw_i += 1
+        return z
+
+    def _draw(self) -> float:
+        z = self.sigma * self._own()
         if z == 0.0:
             z = 5e-324  # a zero draw would read as "already applied"
+        return max(-NOISE_CAP, min(NOISE_CAP, z))
+
+    @property
+    def noisy(self) -> bool:
+        return self.sigma > 0.0 or self.sigma_c > 0.0
+
+    def _common_draw(self) -> float:
+        if self._cdraw_i >= len(self._cdraws):
+            assert self._crng is not None
+            self._cdraws = self._crng.standard_normal(_NOISE_BLOCK)
+            self._cdraw_i = 0
+        z = float(self._cdraws[self._cdraw_i])
+        self._cdraw_i += 1
+        return z
+
+    def _rotation(self) -> float:
+        """This cycle's rotation at pi: the clock's own draw plus the wall's common one."""
+        if self.sigma_c == 0.0:
+            return self._draw()  # exactly the draw of a run without common noise
+        z = self.sigma_c * self._common_draw()
+        if self.sigma > 0.0:
+            z = self.sigma * self._own() + z
+        if z == 0.0:
+            z = 5e-324
         return max(-NOISE_CAP, min(NOISE_CAP, z))
 
     # -- closed forms from the last event -------------------------------------------------
@@ -184,8 +225,8 @@ class Pendulum:
     def _wrap(self) -> None:
         self.theta = 0.0
         self.cycles += 1
-        if self.sigma > 0.0:
-            self.noise = self._draw()
+        if self.noisy:
+            self.noise = self._rotation()
         self._log()
 
     def kick(self) -> float:
@@ -341,3 +382,8 @@ def _next_boundary(theta: float, noise: float) -> float:
 def clock_rng(seed: int, index: int) -> np.random.Generator:
     """The noise stream of clock `index` (0-based) for a run seed: the same in every process."""
     return np.random.default_rng(np.random.SeedSequence([int(seed), int(index)]))
+
+
+def common_rng(seed: int) -> np.random.Generator:
+    """The wall's common noise stream for a run seed: every clock draws the same one."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), COMMON_TAG]))

@@ -22,7 +22,7 @@ import numpy as np
 
 from huygens_ros.errors import ParameterError
 from huygens_ros.sim.params import ClockParams, WallParams
-from huygens_ros.sim.pendulum import INF, Pendulum, clock_rng
+from huygens_ros.sim.pendulum import INF, Pendulum, clock_rng, common_rng
 
 
 def stamp_ns(t: float) -> int:
@@ -79,7 +79,8 @@ class Wall:
             raise ParameterError("seed", seed, "an integer >= 0")
         self.params = list(clocks)
         self.wall = wall
-        self.pendulums = [Pendulum(p, rng=clock_rng(seed, i)) for i, p in enumerate(clocks)]
+        self.pendulums = [Pendulum(p, rng=clock_rng(seed, i), common=common_rng(seed))
+                          for i, p in enumerate(clocks)]
         self.pending: list[list[tuple[float, int, float]]] = [[] for _ in clocks]
         self.next_kick = [p.next_kick_time() for p in self.pendulums]
         self.kick_count = [0] * len(clocks)

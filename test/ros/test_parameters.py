@@ -67,9 +67,9 @@ def test_the_config_type_tables_are_the_tables_without_the_launchers() -> None:
 
 def test_a_file_may_set_what_it_could_before() -> None:
     assert set(config.CLOCK_PARAMS) == {
-        "omega", "mu", "h", "alpha", "initial_phase", "amplitude", "noise", "seed",
-        "stop_at_period", "stop_mode", "coupling", "positions", "sound_speed", "peer_lease",
-        "flow_lead", "startup_timeout", "use_sim_time", "motion_every", "quiet_time",
+        "omega", "mu", "h", "alpha", "initial_phase", "amplitude", "noise", "noise_common",
+        "seed", "stop_at_period", "stop_mode", "coupling", "positions", "sound_speed",
+        "peer_lease", "flow_lead", "startup_timeout", "use_sim_time", "motion_every", "quiet_time",
         "impact_promises", "loss_timeout"}
     assert set(config.PHOTOGATE_PARAMS) == {
         "gate", "timing_uncertainty", "resolution", "seed", "peer_lease", "startup_timeout",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -315,3 +316,62 @@ def test_noise_blocks_are_one_stream() -> None:
     rng = pendulum.clock_rng(3, 1)
     blocks = np.concatenate([rng.standard_normal(1024) for _ in range(4)])
     assert_array_equal(bits(one), bits(blocks))
+
+
+# -- the wall's common noise -----------------------------------------------------------------
+@pytest.mark.parametrize("rho", [0.0, PAPER_RHO])
+@pytest.mark.parametrize("eps", [1.5e-4, 3e-3])
+def test_common_noise_pair(eps: float, rho: float) -> None:
+    clocks = [replace(c, noise_common=0.2) for c in paper_pair(eps, rho)]
+    same(clocks, UNIFORM, periods=3000, seed=3)
+
+
+def test_common_noise_three_clocks_one_starting_past_pi() -> None:
+    # Clock 3 starts past pi: its cycle 0 takes no rotation, yet its cycle n the n-th draw.
+    clocks = [
+        ClockParams(omega=PAPER_OMEGA + d, initial_phase=p, noise=r, noise_common=0.15)
+        for d, p, r in [(2e-4, 0.0, PAPER_RHO), (0.0, 2.0, 0.0), (-3e-4, 4.0, PAPER_RHO)]
+    ]
+    same(clocks, WallParams.from_positions([0.0, 0.5, 1.3], PAPER_ALPHA), periods=2000, seed=5)
+
+
+def test_common_noise_with_a_stop_and_a_run_down() -> None:
+    clocks = [replace(c, noise_common=0.1) for c in
+              paper_pair(1.5e-4, PAPER_RHO, stop_at_period=700, stop_mode="run_down")]
+    same(clocks, UNIFORM, periods=1500, seed=2)
+
+
+def test_common_noise_reaches_the_kernel() -> None:
+    # Guards the comparisons above: the common stream must change the run, by its seed.
+    base = paper_pair(1.5e-4)
+    on = [replace(c, noise_common=0.1) for c in base]
+    a = fast.simulate(on, UNIFORM, periods=200, seed=3)
+    assert not np.array_equal(a.kicks[0], fast.simulate(base, UNIFORM, periods=200).kicks[0])
+    b = fast.simulate(on, UNIFORM, periods=200, seed=4)
+    assert not np.array_equal(a.kicks[0], b.kicks[0])
+
+
+def test_short_common_streams_are_retried(monkeypatch: pytest.MonkeyPatch) -> None:
+    calls: list[int] = []
+    starved: list[int] = []
+
+    class Counting:
+        def __init__(self, lib: ctypes.CDLL) -> None:
+            self._lib = lib
+
+        def hk_run(self, *args: object) -> int:
+            calls.append(self._lib.hk_run(*args))
+            counts = args[20]
+            assert isinstance(counts, int)
+            starved.append(int(np.ctypeslib.as_array(
+                ctypes.cast(counts, ctypes.POINTER(ctypes.c_int64)), (3,))[2]))
+            return calls[-1]
+
+    monkeypatch.setattr(fast, "_SLACK", 0.05)
+    assert fast._LIB is not None
+    monkeypatch.setattr(fast, "_LIB", Counting(fast._LIB))
+    clocks = [replace(c, noise_common=0.1) for c in paper_pair(1.5e-4)]
+    same(clocks, UNIFORM, periods=3000, seed=3)
+    # Only common streams (indices n..2n-1) can run short here: no clock has its own noise.
+    assert fast._NOISE in calls and calls[-1] == fast._OK
+    assert {s for s, c in zip(starved, calls, strict=True) if c == fast._NOISE} <= {2, 3}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -28,7 +29,7 @@ from huygens_ros.sim.params import (
     StopMode,
     WallParams,
 )
-from huygens_ros.sim.pendulum import INF, Pendulum
+from huygens_ros.sim.pendulum import INF, NOISE_CAP, TWO_PI, Pendulum
 from huygens_ros.sim.wall import simulate, stamp_ns
 
 _rng = np.random.default_rng(0)
@@ -341,9 +342,9 @@ def test_strong_knocks_across_a_delay_equal_the_core() -> None:
         assert _counts(clocks, wall, periods=300, seed=4, order=order)[0] == ref
 
 
-@pytest.mark.parametrize("noise", [0.0, PAPER_RHO])
+@pytest.mark.parametrize(("noise", "common"), [(0.0, 0.0), (PAPER_RHO, 0.0), (0.0, 0.5)])
 def test_the_impacts_never_promise_more_than_the_next_kick_keeps(
-        noise: float, monkeypatch: pytest.MonkeyPatch) -> None:
+        noise: float, common: float, monkeypatch: pytest.MonkeyPatch) -> None:
     """Every bound a clock draws from the impacts is checked against the core's next kick.
 
     The bound holds unless a knock the clock has not heard of (or has yet to send) reaches
@@ -351,8 +352,10 @@ def test_the_impacts_never_promise_more_than_the_next_kick_keeps(
     at every phase: knocks, not the free swing, often come first, and a bound that
     ignored them would be too late.
     """
-    clocks = [ClockParams(noise=noise), ClockParams(initial_phase=1.7, noise=noise),
-              ClockParams(omega=PAPER_OMEGA * 1.003, initial_phase=4.1, noise=noise)]
+    clocks = [ClockParams(noise=noise, noise_common=common),
+              ClockParams(initial_phase=1.7, noise=noise, noise_common=common),
+              ClockParams(omega=PAPER_OMEGA * 1.003, initial_phase=4.1, noise=noise,
+                          noise_common=common)]
     wall = WallParams.from_positions([0.0, 3.0, 6.42], 0.02)
     run = simulate(clocks, wall, periods=300, seed=8)
     drawn: list[tuple[int, tuple[int, ...], float]] = []
@@ -394,3 +397,29 @@ def test_runs_ending_among_three_delayed_clocks_equal_the_core() -> None:
         ref = core_stamps(clocks, wall, periods=periods, seed=seed)
         for order in (None, [1, 1, 1, 2, 0], [2, 1, 0]):
             assert lockstep(clocks, wall, periods=periods, seed=seed, order=order) == ref
+
+
+# -- the wall's common noise ------------------------------------------------------------------
+def test_common_noise_equals_the_core_in_any_step_order() -> None:
+    # Every process draws the common stream itself: the same rotations in the same cycles.
+    clocks = [ClockParams(omega=PAPER_OMEGA + 1e-3, noise=PAPER_RHO, noise_common=0.2),
+              ClockParams(omega=PAPER_OMEGA, initial_phase=2.0, noise_common=0.2),
+              ClockParams(omega=PAPER_OMEGA - 1e-3, initial_phase=4.0, noise=PAPER_RHO,
+                          noise_common=0.2)]
+    wall = WallParams.from_positions([0.0, 0.45, 1.3], PAPER_ALPHA)
+    ref = core_stamps(clocks, wall, periods=300, seed=5)
+    assert ref != core_stamps([replace(c, noise_common=0.0) for c in clocks], wall,
+                              periods=300, seed=5)
+    for order in orders_for(3):
+        assert lockstep(clocks, wall, periods=300, seed=5, order=order) == ref
+
+
+def test_common_noise_alone_shortens_the_lookahead() -> None:
+    # A rotation at pi, own or common, may bring the next kick up to NOISE_CAP/omega early.
+    quiet = ClockProcess(0, 2, ClockParams(), alpha=[0.0, PAPER_ALPHA], delay=[0.0, 0.0])
+    common = ClockProcess(0, 2, ClockParams(noise_common=0.1), alpha=[0.0, PAPER_ALPHA],
+                          delay=[0.0, 0.0])
+    own = ClockProcess(0, 2, ClockParams(noise=0.1), alpha=[0.0, PAPER_ALPHA],
+                       delay=[0.0, 0.0])
+    assert common.lookahead == own.lookahead < quiet.lookahead
+    assert common.lookahead / 1e9 <= (TWO_PI - NOISE_CAP) / PAPER_OMEGA

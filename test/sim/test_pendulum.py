@@ -146,3 +146,56 @@ def test_noise_leaves_the_mean_frequency_alone() -> None:
     # The rotations add up to a random walk of rho/sqrt 2 * sqrt(n) rad, not a drift.
     drift = run.kicks[0][-1] - 20000 * c.period
     assert abs(drift) < 5.0 * (0.093 / math.sqrt(2.0)) * math.sqrt(20000) / c.omega
+
+
+# -- the wall's common noise -------------------------------------------------------------------
+def test_common_noise_turns_identical_free_clocks_alike() -> None:
+    # No coupling, no own noise: the same rotation in the same cycle keeps them in step.
+    clocks = [ClockParams(noise_common=0.2), ClockParams(noise_common=0.2)]
+    run = simulate(clocks, WallParams.uniform(2, 0.0), periods=3000, seed=4)
+    assert np.array_equal(run.kicks[0], run.kicks[1])
+    free = ClockParams().period
+    # ...and the rotations are there: single periods spread by ~0.2/omega.
+    assert np.std(np.diff(run.kicks[0])) == pytest.approx(0.2 / clocks[0].omega, rel=0.1)
+    assert abs(np.mean(np.diff(run.kicks[0])) - free) < 1e-3
+
+
+def test_common_noise_is_indexed_by_cycle_number() -> None:
+    # Clock 2 starts past pi, so cycle 0 has no rotation for it; cycle n >= 1 has the same
+    # rotation for both: equal periods from the second on.
+    clocks = [ClockParams(noise_common=0.2), ClockParams(initial_phase=4.0, noise_common=0.2)]
+    run = simulate(clocks, WallParams.uniform(2, 0.0), periods=2000, seed=6)
+    d1, d2 = np.diff(run.kicks[0]), np.diff(run.kicks[1])
+    assert np.max(np.abs(d1 - d2)) < 1e-11
+    assert np.std(d1) > 0.01
+    # The first kicks: clock 1's cycle 0 was turned, clock 2's half-cycle was not.
+    assert run.kicks[1][0] == pytest.approx((2 * math.pi - 4.0) / clocks[1].omega, abs=1e-12)
+
+
+def test_common_noise_adds_to_each_clocks_own() -> None:
+    rho, common = 0.093, 0.1
+    clocks = [ClockParams(noise=rho, noise_common=common),
+              ClockParams(noise=rho, noise_common=common, initial_phase=math.pi / 2)]
+    run = simulate(clocks, WallParams.uniform(2, 0.0), periods=20000, seed=3)
+    # Each clock's n-th period is turned by its own draw and the n-th common one: the
+    # periods' spread holds both, their covariance (cycle by cycle) only the common one.
+    turns = [np.diff(k) * clocks[0].omega for k in run.kicks]
+    assert np.var(turns[0]) == pytest.approx(rho**2 / 2 + common**2, rel=0.04)
+    n = min(len(t) for t in turns)  # clock 2 may kick once more before clock 1's last
+    cov = np.cov(turns[0][:n], turns[1][:n])[0, 1]
+    assert cov == pytest.approx(common**2, rel=0.1)
+
+
+def test_the_common_stream_is_the_seeds_and_no_clocks_own() -> None:
+    from huygens_ros.sim.pendulum import clock_rng, common_rng
+    assert np.array_equal(common_rng(3).standard_normal(8), common_rng(3).standard_normal(8))
+    assert not np.array_equal(common_rng(3).standard_normal(8), common_rng(4).standard_normal(8))
+    for i in range(12):
+        assert not np.array_equal(common_rng(3).standard_normal(8),
+                                  clock_rng(3, i).standard_normal(8))
+
+
+def test_negative_common_noise_is_refused() -> None:
+    from huygens_ros.errors import ParameterError
+    with pytest.raises(ParameterError, match="noise_common"):
+        ClockParams(noise_common=-0.1)

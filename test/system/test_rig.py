@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from conftest import T0, Observer, StartRig, pair_config, wait_for
+from conftest import PAIR, T0, Observer, StartRig, pair_config, wait_for, write_config
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64
 
@@ -17,9 +17,11 @@ from huygens_ros.sim.wall import simulate
 
 
 def core_impacts(eps: float, periods: int, *, noise: float = 0.0, seed: int = 1,
-                 clock_2: dict[str, Any] | None = None) -> dict[str, list[int]]:
-    clocks = [ClockParams(omega=4.48799 + eps, noise=noise),
-              ClockParams(omega=4.48799 - eps, initial_phase=T0, noise=noise, **(clock_2 or {}))]
+                 clock_2: dict[str, Any] | None = None,
+                 noise_common: float = 0.0) -> dict[str, list[int]]:
+    common = {"noise": noise, "noise_common": noise_common}
+    clocks = [ClockParams(omega=4.48799 + eps, **common),
+              ClockParams(omega=4.48799 - eps, initial_phase=T0, **common, **(clock_2 or {}))]
     run = simulate(clocks, WallParams.uniform(2, 7e-4), periods=periods, seed=seed)
     return {f"clock_{k + 1}": [s for s, i in run.impacts if i == k] for k in range(2)}
 
@@ -66,6 +68,20 @@ def test_paper_case_locks_and_matches_the_core(rigs: StartRig, tmp_path: Path) -
     # The locked delay agrees with the exact prediction to the photogate's resolution.
     pred = pair["predictions"]["locked_delay_exact"]
     assert abs(pred["measured_minus_predicted"]) < 0.02, pred
+
+
+def test_common_noise_through_the_graph_equals_the_core(rigs: StartRig, tmp_path: Path) -> None:
+    """Each clock process draws the wall's common stream itself: the graph's impacts are
+    still the core's, and differ from the same run without it."""
+    cfg = write_config(tmp_path / "c.yaml", {**PAIR, "noise": 0.093, "noise_common": 0.2,
+                                              "seed": 3},
+                       clock_1={"omega": 4.48799 + 1.5e-4},
+                       clock_2={"omega": 4.48799 - 1.5e-4, "initial_phase": T0})
+    rig = rigs("run", "--config", str(cfg), "--periods", "800", "--record", str(tmp_path / "b"))
+    assert rig.wait(180) == 0, rig.text[-2000:]
+    got = bag_impacts(tmp_path / "b")
+    assert got == core_impacts(1.5e-4, 800, noise=0.093, noise_common=0.2, seed=3)
+    assert got != core_impacts(1.5e-4, 800, noise=0.093, seed=3)
 
 
 def test_unlocked_case_slips(rigs: StartRig, tmp_path: Path) -> None:
