@@ -5,17 +5,25 @@ half-width ``tol`` and show no significant steady trend; the window is judged in
 ``BLOCKS`` blocks.  A plateau ends (an escape) when the smoothed delay leaves its mean by
 more than ``xtol``.  Its start is backdated to the first period of the window that
 proved it; its end is the last period whose delay was within ``tol``.
+
+A plateau's *settled* tail is where the approach to the lock has decayed: it starts at the
+first block whose mean lies within ``settle`` of the lock's level, the median block mean of
+the plateau's later half, with ``settle = max(SETTLE_FLOOR, SETTLE_SIGMAS * s)`` and ``s``
+the scatter of one block's mean, read robustly from successive differences of the later
+half's block means (a decayed approach barely moves them, noise does).  Noise-free it is
+where the approach is below 1e-5 periods; under the paper's noise, nearly all the plateau.
 """
 
 from __future__ import annotations
 
 import math
+import statistics
 from collections import deque
-from typing import TypedDict
+from typing import NamedTuple, TypedDict
 
 from huygens_ros.lab.sums import Sums, spread
 
-__all__ = ["BLOCKS", "JumpRecord", "PlateauRecord", "Plateaus"]
+__all__ = ["BLOCKS", "JumpRecord", "PlateauRecord", "Plateaus", "settled_start"]
 
 # Lock entry is judged on blocks: cheaper than per-sample min/max deques, and five block
 # means give the trend test below.
@@ -25,6 +33,12 @@ BLOCKS = 5
 # noisy plateau wanders by ~0.1 period without drifting, a slow free pair drifts smoothly.
 _TREND_FLOOR = 0.02  # periods per lock window
 _TREND_T = 4.0  # |t| of the block-mean slope (3 degrees of freedom)
+# The settled tail: an approach below this (periods) is settled even in exact data, whose
+# delays carry only the nanosecond stamping of the crossings.
+SETTLE_FLOOR = 1e-5
+SETTLE_SIGMAS = 3.0  # block-mean scatters from the level that a settled block may lie
+# MAD of a difference of two block means -> sd of one block mean (normal noise).
+_MAD_TO_SD = 1.0 / (0.6745 * math.sqrt(2.0))
 
 
 class PlateauRecord(TypedDict):
@@ -36,6 +50,21 @@ class PlateauRecord(TypedDict):
     mean_delay: float
     std_delay: float | None
     ended_by: str | None  # "escape", "stop", None (still on it)
+    # The settled tail (module docstring): from its first period to end_period.
+    settled_start_t: float
+    settled_start_period: int
+    settled_periods: int
+    settled_mean_delay: float
+
+
+class Block(NamedTuple):
+    """One block of a plateau: its delays' count, sum relative to the plateau's first
+    delay, and where it starts."""
+
+    n: int
+    sd: float
+    k0: int
+    t0: float
 
 
 class JumpRecord(TypedDict):
@@ -59,7 +88,7 @@ class Plateaus:
     __slots__ = (
         "block_size", "tol", "xtol", "sring", "si", "sn", "ssum", "dprev", "block",
         "pending", "free", "coupled", "plat", "locked", "last_in", "plateaus", "jumps",
-        "escapes",
+        "escapes", "blocks",
     )
 
     def __init__(self, *, smooth: int, block_size: int, tol: float, xtol: float) -> None:
@@ -81,6 +110,7 @@ class Plateaus:
         self.plateaus: list[PlateauRecord] = []
         self.jumps: list[JumpRecord] = []
         self.escapes = 0
+        self.blocks: list[Block] = []  # the current plateau's, in order
 
     def add(self, k: int, t: float, d: float, periods: tuple[float, float, float] | None,
             ) -> bool | None:
@@ -128,10 +158,16 @@ class Plateaus:
             self._unlock("escape")
             return False
         if b.n >= self.block_size:
+            self._keep_block(b)
             pl.merge(b)
             self.coupled.merge(b)
             self.block = Sums()
         return None
+
+    def _keep_block(self, b: Sums) -> None:
+        # Relative to the plateau's first delay, as the plateau's own sums are.
+        d0 = self.plat.d0 if self.plat.n else b.d0
+        self.blocks.append(Block(b.n, b.sd + b.n * (b.d0 - d0), b.k0, b.t0))
 
     def _judge_block(self) -> bool | None:
         pend = self.pending
@@ -163,7 +199,10 @@ class Plateaus:
 
     def _lock(self) -> None:
         pl = Sums()
+        self.plat = pl
+        self.blocks = []
         for b in self.pending:
+            self._keep_block(b)
             pl.merge(b)
         self.pending.clear()
         self.coupled.merge(pl)
@@ -184,12 +223,15 @@ class Plateaus:
     def _unlock(self, why: str) -> None:
         pl = self.plat
         b = self.block
+        if b.n:
+            self._keep_block(b)
         pl.merge(b)
         self.coupled.merge(b)
         self.block = Sums()
         self.locked = False
-        self.plateaus.append(plateau_record(pl, self.last_in, why))
+        self.plateaus.append(plateau_record(pl, self.blocks, self.last_in, why))
         self.plat = Sums()
+        self.blocks = []
 
     def stop(self) -> bool:
         """The pair stops updating; returns whether that ended a plateau."""
@@ -208,17 +250,40 @@ class Plateaus:
         plateaus = list(self.plateaus)
         if self.locked:
             coupled.merge(self.block)
+            blocks = list(self.blocks)
+            b = self.block
+            if b.n:
+                blocks.append(Block(b.n, b.sd + b.n * (b.d0 - self.plat.d0), b.k0, b.t0))
             pl = self.plat.copy()
-            pl.merge(self.block)
-            plateaus.append(plateau_record(pl, (k, t), None))
+            pl.merge(b)
+            plateaus.append(plateau_record(pl, blocks, (k, t), None))
         else:
             free.merge(self.block)
         return free, coupled, plateaus
 
 
-def plateau_record(pl: Sums, last_in: tuple[int, float], ended_by: str | None,
-                   ) -> PlateauRecord:
+def settled_start(blocks: list[Block]) -> int:
+    """Index of the first block of the settled tail (module docstring)."""
+    means = [b.sd / b.n for b in blocks]
+    # The lock's level and the scatter of a block's mean, from the plateau's later half:
+    # medians, so that the way out of an escape at its end counts for nothing.
+    later = means[len(means) // 2:]
+    level = statistics.median(later)
+    steps = [abs(b - a) for a, b in zip(later, later[1:], strict=False)]
+    scatter = statistics.median(steps) * _MAD_TO_SD if steps else 0.0
+    settle = max(SETTLE_FLOOR, SETTLE_SIGMAS * scatter)
+    last = len(means) - 1
+    return next(j for j, m in enumerate(means) if abs(m - level) <= settle or j == last)
+
+
+def plateau_record(pl: Sums, blocks: list[Block], last_in: tuple[int, float],
+                   ended_by: str | None) -> PlateauRecord:
     mean = pl.mean_delay()
+    # What came after the plateau's end (the way out of an escape) is no part of its lock.
+    blocks = [b for b in blocks if b.k0 <= last_in[0]]
+    first = blocks[settled_start(blocks)] if blocks else Block(pl.n, pl.sd, pl.k0, pl.t0)
+    tail = [b for b in blocks if b.k0 >= first.k0] or [first]
+    settled_mean = pl.d0 + sum(b.sd for b in tail) / sum(b.n for b in tail)
     return {
         "start_t": pl.t0,
         "start_period": pl.k0,
@@ -228,4 +293,8 @@ def plateau_record(pl: Sums, last_in: tuple[int, float], ended_by: str | None,
         "mean_delay": mean,
         "std_delay": spread(pl.n, pl.sd, pl.sdd),
         "ended_by": ended_by,
+        "settled_start_t": first.t0,
+        "settled_start_period": first.k0,
+        "settled_periods": last_in[0] - first.k0 + 1,
+        "settled_mean_delay": settled_mean,
     }

@@ -98,8 +98,9 @@ def pair_summary(pr: Pair, predictions: Mapping[str, float | None]) -> dict[str,
 def _comparisons(predictions: Mapping[str, float | None], measured: Mapping[str, float | None],
                  plateaus: Sequence[PlateauRecord]) -> dict[str, dict[str, float | None]]:
     """Each prediction whose name starts with a kind of PREDICTION_KINDS, against what was
-    measured of that kind; other names are carried with nothing measured."""
-    comparisons = {}
+    measured of that kind; other names are carried with nothing measured.  A locked delay
+    is also compared on the plateaus' settled tails (`measured_settled`)."""
+    comparisons: dict[str, dict[str, float | None]] = {}
     for key, pred in predictions.items():
         kind = next((k for k in PREDICTION_KINDS if key.startswith(k)), None)
         value: float | None
@@ -115,6 +116,12 @@ def _comparisons(predictions: Mapping[str, float | None], measured: Mapping[str,
             "measured": json_num(value),
             "measured_minus_predicted": json_num(diff),
         }
+        if kind == "locked_delay":
+            settled = _locked_delay_near(plateaus, pred, settled=True) if pred is not None \
+                else None
+            comparisons[key]["measured_settled"] = json_num(settled)
+            comparisons[key]["settled_minus_predicted"] = json_num(
+                settled - pred if settled is not None and pred is not None else None)
     return comparisons
 
 
@@ -149,15 +156,18 @@ def _plateau_phase(plateaus: Sequence[PlateauRecord]) -> dict[str, float | None]
     return {"delay_mod1": json_num(frac), "coherence": json_num(math.hypot(c, s) / w)}
 
 
-def _locked_delay_near(plateaus: Sequence[PlateauRecord], pred: float) -> float | None:
+def _locked_delay_near(plateaus: Sequence[PlateauRecord], pred: float, *,
+                       settled: bool = False) -> float | None:
     # Plateaus a whole number of periods apart are the same locked state: compare each
-    # with the prediction's branch, weighted by how long it lasted.
+    # with the prediction's branch, weighted by how long it lasted (or its settled tail).
     w = s = 0.0
     for p in plateaus:
-        diff = p["mean_delay"] - pred
+        mean, periods = ((p["settled_mean_delay"], p["settled_periods"]) if settled
+                         else (p["mean_delay"], p["periods"]))
+        diff = mean - pred
         diff -= math.floor(diff + 0.5)
-        w += p["periods"]
-        s += p["periods"] * diff
+        w += periods
+        s += periods * diff
     return pred + s / w if w else None
 
 

@@ -14,6 +14,13 @@ the level change between consecutive plateaus; an escape is any level change.
 
 Run: ``python -m huygens_ros.studies.noise_demo [--periods N] [--seeds S...] [--eps E...]
 [--out D]``
+
+With ``--common C...`` it measures instead what the rig's Fig. 5 shows: the correlation of
+the two clocks' running periods while locked, for each wall noise ``noise_common`` C (rad
+per cycle) on top of each clock's own rho.  Each run's kick times, with the rig's 1 ms
+timing error (``--jitter``), go through the analyzer's own core
+(:class:`huygens_ros.lab.analysis.Analyzer`, window 1000) as photogate crossings: the
+correlation is the summary's ``coupled.correlation``, the one a recording's gets.
 """
 
 from __future__ import annotations
@@ -29,7 +36,16 @@ from typing import TypedDict
 
 import numpy as np
 
-from huygens_ros.sim.params import PAPER_ALPHA, PAPER_RHO
+from huygens_ros.lab.analysis import Analyzer
+from huygens_ros.sim.fast import simulate
+from huygens_ros.sim.params import (
+    PAPER_ALPHA,
+    PAPER_OMEGA,
+    PAPER_RHO,
+    PAPER_T0,
+    ClockParams,
+    WallParams,
+)
 from huygens_ros.studies.lockmap import pair_run, run_tasks
 
 WINDOW = 1000
@@ -122,6 +138,74 @@ def case(eps: float, periods: int, seed: int, alpha: float, rho: float) -> Case:
     }
 
 
+class Correlation(TypedDict):
+    """One run's locked-period statistics, as :func:`correlation_case` returns them."""
+
+    common: float
+    eps: float
+    seed: int
+    correlation: float | None
+    locked_fraction: float | None
+    plateaus: int
+    period_std: float | None  # of the pair's mean running period while locked (s)
+
+
+def correlation_case(common: float, eps: float, periods: int, seed: int, alpha: float,
+                     rho: float, jitter: float) -> Correlation:
+    """The paper's pair with wall noise `common`: the analyzer's correlation while locked."""
+    clocks = [ClockParams(omega=PAPER_OMEGA + eps, noise=rho, noise_common=common),
+              ClockParams(omega=PAPER_OMEGA - eps, initial_phase=PAPER_T0, noise=rho,
+                          noise_common=common)]
+    run = simulate(clocks, WallParams.uniform(2, alpha), periods=periods, seed=seed)
+    gate = np.random.default_rng([seed, 0x6A7E])
+    names = ["clock_1", "clock_2"]
+    crossings = sorted(
+        (float(t), k) for k, kicks in enumerate(run.kicks)
+        for t in kicks + jitter * gate.standard_normal(len(kicks)))
+    analysis = Analyzer(names, window=WINDOW)
+    for t, k in crossings:
+        analysis.add_crossing(names[k], t)
+    pair = analysis.summary()["pairs"]["clock_2"]
+    return {"common": common, "eps": eps, "seed": seed,
+            "correlation": pair["coupled"]["correlation"],
+            "locked_fraction": pair["locked_fraction"], "plateaus": len(pair["plateaus"]),
+            "period_std": pair["coupled"]["period_std"]}
+
+
+def correlation_table(results: Sequence[Correlation]) -> list[str]:
+    """Markdown rows: per (eps, common), the median and range of r over the seeds."""
+    lines = ["| eps | noise_common (rad/cycle) | r while locked: median | min .. max | "
+             "locked fraction | pair period std while locked (us) |",
+             "|---|---|---|---|---|---|"]
+    for key in dict.fromkeys((r["eps"], r["common"]) for r in results):
+        rs = [r for r in results if (r["eps"], r["common"]) == key]
+        cs = [r["correlation"] for r in rs if r["correlation"] is not None]
+        fr = [r["locked_fraction"] for r in rs if r["locked_fraction"] is not None]
+        sd = [r["period_std"] for r in rs if r["period_std"] is not None]
+        med = f"{np.median(cs):.3f}" if cs else "-"
+        rng = f"{min(cs):.3f} .. {max(cs):.3f}" if cs else "-"
+        lines.append(f"| {key[0]:g} | {key[1]:g} | {med} | {rng} | "
+                     f"{np.mean(fr) if fr else float('nan'):.2f} | "
+                     f"{1e6 * np.median(sd) if sd else float('nan'):.1f} |")
+    return lines
+
+
+def correlations(args: argparse.Namespace) -> int:
+    tasks = [(correlation_case, (c, e, args.periods, s, args.alpha, args.rho, args.jitter))
+             for e in args.eps for c in args.common for s in args.seeds]
+    with ProcessPoolExecutor(max_workers=args.workers or os.cpu_count()) as pool:
+        results = run_tasks(pool, tasks)
+    for r in results:
+        c = r["correlation"]
+        print(f"eps {r['eps']:<8.3g} common {r['common']:<6g} seed {r['seed']:>3}  r = "
+              f"{'-' if c is None else f'{c:+.3f}'}  locked {r['locked_fraction'] or 0:.2f}  "
+              f"plateaus {r['plateaus']}")
+    print(f"\n{args.periods} periods per run, alpha = {args.alpha:g}, rho = {args.rho:g}, "
+          f"gate error {args.jitter:g} s, seeds {' '.join(map(str, args.seeds))}:")
+    print("\n".join(correlation_table(results)))
+    return 0
+
+
 def plot(path: str, results: Sequence[Case]) -> None:
     import matplotlib
 
@@ -154,7 +238,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--out", default="out/noise")
     p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--common", type=float, nargs="+", default=None, metavar="C",
+                   help="measure the locked periods' correlation for these noise_common")
+    p.add_argument("--jitter", type=float, default=1e-3,
+                   help="gate timing error (s) of the crossings in --common mode")
     args = p.parse_args(argv)
+    if args.common is not None:
+        if any(c < 0.0 for c in args.common) or args.jitter < 0.0 or args.periods < 2 * WINDOW:
+            p.error(f"need --common >= 0, --jitter >= 0 and --periods >= {2 * WINDOW}")
+        return correlations(args)
     if args.periods < 2 * MIN_PLATEAU or args.rho < 0.0 or any(s < 0 for s in args.seeds):
         p.error(f"need --periods >= {2 * MIN_PLATEAU}, --rho >= 0 and seeds >= 0")
     tasks = [(case, (e, args.periods, s, args.alpha, args.rho)) for e in args.eps

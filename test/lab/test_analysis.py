@@ -320,7 +320,9 @@ def test_lenient_where_the_graph_is_untidy() -> None:
     assert stop["t"] == last - 10.0
     preds = a.summary()["pairs"]["clock_2"]["predictions"]
     assert preds["locked_delay_paper"] == {"predicted": None, "measured": None,
-                                           "measured_minus_predicted": None}
+                                           "measured_minus_predicted": None,
+                                           "measured_settled": None,
+                                           "settled_minus_predicted": None}
     assert preds["alpha_min"]["predicted"] == 6e-4 and preds["alpha_min"]["measured"] is None
 
 
