@@ -66,6 +66,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 DELEGATED: dict[str, tuple[str, str]] = {
     "import": ("huygens_ros.lab.crossings_import", "a lab's photogate log as a bag"),
     "report": ("huygens_ros.lab.report", "print a bag's summary and draw its figures"),
+    "compare": ("huygens_ros.lab.compare", "a recording against a twin: figures and a table"),
     "repair": ("huygens_ros.bag.repair", "recover a bag whose recorder was killed or whose "
                "file was damaged"),
     "lockmap": ("huygens_ros.studies.lockmap", "sweep alpha and eps: where do the clocks lock?"),

@@ -291,14 +291,14 @@ def _print_overview(bag: BagReader, data: dict[str, Any]) -> None:
 # -- figures ----------------------------------------------------------------------------
 
 
-def _time_axis(span_s: float) -> tuple[float, str]:
+def time_axis(span_s: float) -> tuple[float, str]:
     for scale, unit in ((86400.0, "days"), (3600.0, "h"), (60.0, "min")):
         if span_s >= 3 * scale:
             return scale, unit
     return 1.0, "s"
 
 
-def _new_figure(width: float = 8.0, height: float = 4.5) -> Any:
+def new_figure(width: float = 8.0, height: float = 4.5) -> Any:
     # The object API with its own Agg canvas: no pyplot state, no display needed.
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -309,10 +309,10 @@ def _new_figure(width: float = 8.0, height: float = 4.5) -> Any:
 
 
 def _delay_figure(out: Path, data: dict[str, Any]) -> Path:
-    fig = _new_figure()
+    fig = new_figure()
     ax = fig.subplots()
     span = max(max(t) for t, _ in data["delays"].values())
-    scale, unit = _time_axis(span)
+    scale, unit = time_axis(span)
     lo, hi = math.inf, -math.inf
     for name, (times, values) in sorted(data["delays"].items()):
         label = "clock_2 - clock_1" if name == "delay" else f"{name} - clock_1"
@@ -320,7 +320,7 @@ def _delay_figure(out: Path, data: dict[str, Any]) -> Path:
         finite = [v for v in values if math.isfinite(v)]
         if finite:
             lo, hi = min(lo, min(finite)), max(hi, max(finite))
-    for start, stop in _locked_spans(data["locked"].get("delay", []), span):
+    for start, stop in locked_spans(data["locked"].get("delay", []), span):
         ax.axvspan(start / scale, stop / scale, color="tab:green", alpha=0.12, lw=0)
     if math.isfinite(lo) and hi - lo < 40:
         # Phase opposition sits on half-integers: make plateaus and escapes readable.
@@ -336,7 +336,7 @@ def _delay_figure(out: Path, data: dict[str, Any]) -> Path:
     return path
 
 
-def _locked_spans(changes: list[tuple[float, bool]], end: float) -> list[tuple[float, float]]:
+def locked_spans(changes: list[tuple[float, bool]], end: float) -> list[tuple[float, float]]:
     spans, since = [], None
     for t, state in changes:
         if state and since is None:
@@ -350,11 +350,11 @@ def _locked_spans(changes: list[tuple[float, bool]], end: float) -> list[tuple[f
 
 
 def _period_figure(out: Path, data: dict[str, Any], stops: dict[str, float]) -> Path:
-    fig = _new_figure()
+    fig = new_figure()
     ax = fig.subplots()
     span = max(max(t) for t, _ in data["periods"].values())
     span = max([span, *stops.values()])
-    scale, unit = _time_axis(span)
+    scale, unit = time_axis(span)
     colours = {}
     for name, (times, values) in sorted(data["periods"].items()):
         (line,) = ax.plot(np.asarray(times) / scale, values, lw=0.9, label=name)
@@ -396,7 +396,7 @@ def arc_states(arc: np.ndarray, samples: int) -> tuple[np.ndarray, np.ndarray, n
 
 
 def _phase_figure(out: Path, clock: str, arcs: np.ndarray, cycles: int) -> Path:
-    fig = _new_figure(5.5, 5.5)
+    fig = new_figure(5.5, 5.5)
     ax = fig.subplots()
     w_ref = float(np.median(arcs[:, 5]))
     t_end = float(arcs[:, 1].max())

@@ -1,0 +1,173 @@
+"""``huygens-rig compare DATA TWIN --out DIR``: a recording and a twin, side by side.
+
+DATA is a recording (a bag from ``huygens-rig import`` or ``run --record``, or a lab log
+that ``import`` takes); TWIN a twin's bag (or any of those too).  Both are analysed from
+their crossings by the same analysis (:mod:`huygens_ros.lab.compare_data`), and DIR gets:
+
+* ``compare.md``: the table of what the paper looks at, DATA | TWIN | TWIN - DATA;
+* ``compare.json``: the same rows, and each side's whole analysis summary;
+* the figures of :mod:`huygens_ros.lab.compare_figures`.
+
+DIR is written in a directory staged beside it and renamed into place when complete: a bad
+input, an error or Ctrl-C leave nothing.  A bad input is one line naming it, exit code 1;
+bad arguments exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from huygens_ros import __version__
+from huygens_ros.errors import HuygensError
+from huygens_ros.lab import compare_figures
+from huygens_ros.lab.compare_data import ROWS, CompareError, Side, analyse, load, rows_of
+from huygens_ros.lab.crossings_import import DEFAULT_WINDOW
+
+PROG = "huygens-rig compare"
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive integer")
+    return value
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog=PROG, description=(
+        "Compare a recording with a twin: side-by-side figures and a table (markdown and "
+        "JSON) of delays, plateaus, escapes and jumps, running periods and their "
+        "correlation while locked, and the drift."))
+    ap.add_argument("data", type=Path, metavar="DATA",
+                    help="the recording: a bag (import, run --record) or a lab log")
+    ap.add_argument("twin", type=Path, metavar="TWIN", help="the twin's bag (or a log)")
+    ap.add_argument("--out", type=Path, required=True, metavar="DIR",
+                    help="directory to create (must not exist, or be empty)")
+    ap.add_argument("--window", type=_positive, default=DEFAULT_WINDOW,
+                    help=f"running-average length of the analysis (default {DEFAULT_WINDOW})")
+    return ap
+
+
+def _check_out(out: Path) -> None:
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise CompareError(f"{out}: exists and is not a directory; not overwriting")
+    if out.is_dir() and any(out.iterdir()):
+        raise CompareError(f"{out}: directory exists and is not empty; not overwriting")
+
+
+def _number(value: float | int | None, digits: int) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, int):
+        return str(value)
+    return f"{value:.{digits}g}"
+
+
+def table(rows: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows in ROWS' order: key, label, unit, each side's value and TWIN - DATA."""
+    out = []
+    for row in ROWS:
+        d, t = rows["data"][row.key], rows["twin"][row.key]
+        out.append({"key": row.key, "label": row.label, "unit": row.unit, "data": d,
+                    "twin": t, "twin_minus_data": t - d if d is not None and t is not None
+                    else None})
+    return out
+
+
+def markdown(rows: list[dict[str, Any]], sides: dict[str, Side]) -> str:
+    lines = [f"# {sides['data'].path.name} against {sides['twin'].path.name}", "",
+             f"DATA: `{sides['data'].path}` ({sides['data'].kind}); TWIN: "
+             f"`{sides['twin'].path}` ({sides['twin'].kind}). Both analysed from their "
+             "crossings alone, the same way (`huygens_ros.lab.compare_data`).", "",
+             "| quantity | unit | DATA | TWIN | TWIN - DATA |", "|---|---|---|---|---|"]
+    digits = {r.key: r.digits for r in ROWS}
+    for r in rows:
+        n = digits[r["key"]]
+        lines.append(f"| {r['label']} | {r['unit']} | {_number(r['data'], n)} | "
+                     f"{_number(r['twin'], n)} | {_number(r['twin_minus_data'], 3)} |")
+    return "\n".join(lines) + "\n"
+
+
+def _report(sides: dict[str, Side], rows: list[dict[str, Any]], window: int) -> dict[str, Any]:
+    return {
+        "huygens_ros_version": __version__,
+        "settings": {"window": window},
+        "sides": {role: {"path": str(s.path), "kind": s.kind, "clocks": s.names,
+                         "summary": s.summary} for role, s in sides.items()},
+        "rows": rows,
+    }
+
+
+def compare(data: Path, twin: Path, out: Path, *, window: int = DEFAULT_WINDOW,
+            ) -> list[dict[str, Any]]:
+    """Write DIR; returns the table's rows.  Raises HuygensError for a bad input."""
+    _check_out(out)
+    sides = {"data": load(data), "twin": load(twin)}
+    for side in sides.values():
+        analyse(side, window=window)
+    rows = table({role: rows_of(s) for role, s in sides.items()})
+    parent = out.absolute().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".comparing", dir=parent))
+    except OSError as exc:
+        raise CompareError(f"{out}: cannot create it: {exc.strerror}") from None
+    try:
+        staged = tmp / out.name
+        staged.mkdir()
+        (staged / "compare.md").write_text(markdown(rows, sides))
+        (staged / "compare.json").write_text(
+            json.dumps(_report(sides, rows, window), indent=2) + "\n")
+        compare_figures.draw(staged, sides)
+        _check_out(out)
+        if out.is_dir():
+            out.rmdir()
+        os.rename(staged, out)
+    except OSError as exc:
+        raise CompareError(f"{out}: cannot write it: {exc.strerror or exc}") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return rows
+
+
+def _interrupt(signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = parser()
+    try:
+        args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
+    except SystemExit as exc:  # argparse printed its usage line
+        return int(exc.code) if isinstance(exc.code, int) else 2
+    old = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        rows = compare(args.data, args.twin, args.out, window=args.window)
+    except HuygensError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; nothing written", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    sys.stdout.write((args.out / "compare.md").read_text())
+    print(f"wrote {len(rows)} rows into {args.out}/compare.md and compare.json, and "
+          f"{', '.join(compare_figures.FIGURES)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
