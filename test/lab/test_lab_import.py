@@ -59,6 +59,10 @@ def test_round_trip_through_csv_gives_the_same_crossings_and_analysis(
     for name in ("clock_1", "clock_2"):
         live["clocks"][name]["impacts"] = 0
     live["pairs"]["clock_2"]["predictions"] = {}
+    # The shipped summary predates the plateaus' settled tails: compare what it holds.
+    for plateau in mine["pairs"]["clock_2"]["plateaus"]:
+        for key in [k for k in plateau if k.startswith("settled_")]:
+            del plateau[key]
     assert mine["pairs"] == live["pairs"]
     assert mine["clocks"] == live["clocks"]
     assert mine["run"] == meta and mine["complete"] is True
