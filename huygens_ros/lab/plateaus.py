@@ -164,10 +164,13 @@ class Plateaus:
             self.block = Sums()
         return None
 
-    def _keep_block(self, b: Sums) -> None:
+    def _block(self, b: Sums) -> Block:
         # Relative to the plateau's first delay, as the plateau's own sums are.
         d0 = self.plat.d0 if self.plat.n else b.d0
-        self.blocks.append(Block(b.n, b.sd + b.n * (b.d0 - d0), b.k0, b.t0))
+        return Block(b.n, b.sd + b.n * (b.d0 - d0), b.k0, b.t0)
+
+    def _keep_block(self, b: Sums) -> None:
+        self.blocks.append(self._block(b))
 
     def _judge_block(self) -> bool | None:
         pend = self.pending
@@ -250,10 +253,8 @@ class Plateaus:
         plateaus = list(self.plateaus)
         if self.locked:
             coupled.merge(self.block)
-            blocks = list(self.blocks)
             b = self.block
-            if b.n:
-                blocks.append(Block(b.n, b.sd + b.n * (b.d0 - self.plat.d0), b.k0, b.t0))
+            blocks = [*self.blocks, self._block(b)] if b.n else list(self.blocks)
             pl = self.plat.copy()
             pl.merge(b)
             plateaus.append(plateau_record(pl, blocks, (k, t), None))

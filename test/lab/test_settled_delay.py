@@ -26,7 +26,9 @@ GATE_OFFSET = 0.25 * 2.0 * math.pi / PAPER_OMEGA
 
 
 def exact_delay() -> float:
-    return -theory.locked_phase_exact(EPS, ALPHA, PAPER_MU, PAPER_H, PAPER_OMEGA) / (2 * math.pi)
+    phi = theory.locked_phase_exact(EPS, ALPHA, PAPER_MU, PAPER_H, PAPER_OMEGA)
+    assert phi is not None  # case 1 locks
+    return -phi / (2 * math.pi)
 
 
 @cache

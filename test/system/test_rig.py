@@ -19,9 +19,9 @@ from huygens_ros.sim.wall import simulate
 def core_impacts(eps: float, periods: int, *, noise: float = 0.0, seed: int = 1,
                  clock_2: dict[str, Any] | None = None,
                  noise_common: float = 0.0) -> dict[str, list[int]]:
-    common = {"noise": noise, "noise_common": noise_common}
-    clocks = [ClockParams(omega=4.48799 + eps, **common),
-              ClockParams(omega=4.48799 - eps, initial_phase=T0, **common, **(clock_2 or {}))]
+    clocks = [ClockParams(omega=4.48799 + eps, noise=noise, noise_common=noise_common),
+              ClockParams(omega=4.48799 - eps, initial_phase=T0, noise=noise,
+                          noise_common=noise_common, **(clock_2 or {}))]
     run = simulate(clocks, WallParams.uniform(2, 7e-4), periods=periods, seed=seed)
     return {f"clock_{k + 1}": [s for s, i in run.impacts if i == k] for k in range(2)}
 
