@@ -170,6 +170,13 @@ def test_common_noise_is_indexed_by_cycle_number() -> None:
     assert np.std(d1) > 0.01
     # The first kicks: clock 1's cycle 0 was turned, clock 2's half-cycle was not.
     assert run.kicks[1][0] == pytest.approx((2 * math.pi - 4.0) / clocks[1].omega, abs=1e-12)
+    # The limit of a draw per cycle number: clock 2 passes pi in its cycle n before clock 1
+    # kicks to end its cycle n - 1, so the phase difference read at clock 1's kicks holds
+    # z_n - z_{n-1}.  With both pi's between the same two kicks it holds nothing.
+    assert np.var(np.diff(run.phase_difference)) == pytest.approx(2 * 0.2**2, rel=0.1)
+    near = simulate([clocks[0], ClockParams(initial_phase=1.0, noise_common=0.2)],
+                    WallParams.uniform(2, 0.0), periods=2000, seed=6)
+    assert np.var(np.diff(near.phase_difference)) < 1e-20
 
 
 def test_common_noise_adds_to_each_clocks_own() -> None:
