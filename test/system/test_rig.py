@@ -68,6 +68,9 @@ def test_paper_case_locks_and_matches_the_core(rigs: StartRig, tmp_path: Path) -
     # The locked delay agrees with the exact prediction to the photogate's resolution.
     pred = pair["predictions"]["locked_delay_exact"]
     assert abs(pred["measured_minus_predicted"]) < 0.02, pred
+    # Its settled tail leaves out the approach (1500 periods are ~7 e-folds of it).
+    assert abs(pred["settled_minus_predicted"]) < min(1e-3, abs(
+        pred["measured_minus_predicted"]) / 10), pred
 
 
 def test_common_noise_through_the_graph_equals_the_core(rigs: StartRig, tmp_path: Path) -> None:
