@@ -39,3 +39,11 @@ def number(minimum: float | None = None, note: str = "") -> Callable[[str], floa
         return value
 
     return parse
+
+
+def names(text: str) -> tuple[str, ...]:
+    """An argparse type: NAME[,NAME...], each non-empty, in the order given, once each."""
+    items = [t.strip() for t in text.split(",")]
+    if not all(items):
+        raise argparse.ArgumentTypeError(f"an empty name in {text!r} (NAME[,NAME...])")
+    return tuple(dict.fromkeys(items))

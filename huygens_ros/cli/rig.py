@@ -21,7 +21,7 @@ from huygens_ros import __version__
 from huygens_ros.cli import args as cli_args
 from huygens_ros.cli.processes import Processes, describe
 from huygens_ros.errors import ConfigError, HuygensError, ParameterError
-from huygens_ros.ros import clock_setup, config, parameters
+from huygens_ros.ros import clock_setup, config, parameters, rig_config
 from huygens_ros.ros.env import VALID_DOMAINS, VALID_TEXT, DomainLease, ros_defaults
 from huygens_ros.sim import theory
 from huygens_ros.sim.params import ClockParams
@@ -86,6 +86,9 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--record", type=Path, help="record an MCAP bag into this new directory")
     run.add_argument("--seed", type=_count, default=None, help="override every seed")
     run.add_argument("--summary", type=Path, help="also write the analyzer's summary here")
+    run.add_argument("--nodes", type=cli_args.names, default=None, metavar="NAME[,NAME...]",
+                     help="start only these nodes (clock_1, ..., photogate, analyzer): the "
+                     "others run on other hosts with the same options (needs --domain-id)")
     _common(run)
     play = sub.add_parser("play", help="play a bag back (like `ros2 bag play`)")
     play.add_argument("bag", type=Path)
@@ -219,6 +222,7 @@ class Roles:
 
     `upstream[n]`: the nodes that end with `n` or before it (a clock's peers, the
     photogate's clocks); `finite`: the run has an end (otherwise no node ever may).
+    `watch` "": no node ends the run, it ends when every node has.
     """
 
     watch: str
@@ -291,7 +295,9 @@ def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: li
 def _supervise(procs: Processes, roles: Roles, stopped: Callable[[], bool]) -> tuple[int, str]:
     """Wait for the watched node to end; any node failing or ending early ends the run.
 
-    Returns its exit code, and a line saying why the run ended early ('' if it did not).
+    Without a watched node (a host of a run whose analyzer runs elsewhere), wait for every
+    node to end.  Returns its exit code, and a line saying why the run ended early ('' if
+    it did not).
     """
     ended: dict[str, float] = {}
     while not stopped():
@@ -305,6 +311,8 @@ def _supervise(procs: Processes, roles: Roles, stopped: Callable[[], bool]) -> t
                 return 1, f"node failed: {n.name} ({describe(code)}); every node stopped"
             if n.name == roles.watch:
                 return 0, ""
+            if not roles.watch and all(m.name in ended for m in procs.nodes):
+                return 0, ""
             if not roles.finite:
                 return 1, (f"node ended while the run goes on: {n.name} (exit code 0); "
                            "every node stopped")
@@ -314,7 +322,8 @@ def _supervise(procs: Processes, roles: Roles, stopped: Callable[[], bool]) -> t
                 return 1, (f"node ended early: {name} (exit code 0 while "
                            f"{', '.join(waiting)} still ran); every node stopped")
         others = [n.name for n in procs.nodes if n.name != roles.watch]
-        if ended and all(o in ended for o in others) and now - max(ended.values()) > WATCH_GRACE:
+        if (roles.watch and ended and all(o in ended for o in others)
+                and now - max(ended.values()) > WATCH_GRACE):
             return 1, (f"node stalled: {roles.watch} still waits {WATCH_GRACE:.0f} s after "
                        f"{', '.join(others)} ended (one of them ended early?); every node stopped")
         time.sleep(0.05)
@@ -344,18 +353,43 @@ def _check_output(option: str, path: Path, *, directory: bool) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     nodes, _ = plan(args)
+    local = _local_nodes(args, list(nodes))
     if args.record is not None:
         _check_output("--record", args.record, directory=True)
     if args.summary is not None:
         _check_output("--summary", args.summary, directory=False)
     names = [n for n in nodes if n.startswith("clock_")]
     exes = {n: "clock" for n in names} | {"photogate": "photogate", "analyzer": "analyzer"}
-    # The clocks end together (lockstep), the photogate once it has seen them end.
-    upstream = {n: tuple(m for m in names if m != n) for n in names}
-    upstream["photogate"] = tuple(names)
-    roles = Roles("analyzer", upstream, finite=args.periods > 0)
-    return launch(nodes, domain=args.domain_id, order=["analyzer", "photogate", *names],
-                  exes=exes, roles=roles)
+    # The clocks end together (lockstep), the photogate once it has seen them end; only
+    # this host's nodes can be seen ending.
+    upstream = {n: tuple(m for m in names if m != n and m in local) for n in names}
+    upstream["photogate"] = tuple(m for m in names if m in local)
+    # The analyzer ends the run where it runs; elsewhere the run ends with this host's nodes.
+    roles = Roles("analyzer" if "analyzer" in local else "", upstream,
+                  finite=args.periods > 0)
+    run = rig_config.RigConfig(rig_config.run_hash(nodes), tuple(nodes)).to_env()
+    return launch(nodes, domain=args.domain_id,
+                  order=[n for n in ("analyzer", "photogate", *names) if n in local],
+                  exes=exes, roles=roles, env={n: {rig_config.ENV: run} for n in local})
+
+
+def _local_nodes(args: argparse.Namespace, run: list[str]) -> list[str]:
+    """The nodes this host starts: every one, or those --nodes names (checked here)."""
+    if args.nodes is None:
+        return run
+    unknown = [n for n in args.nodes if n not in run]
+    if unknown:
+        raise UsageError(f"--nodes {','.join(unknown)}: not a node of this run (its nodes: "
+                         f"{', '.join(run)})")
+    if args.domain_id is None:
+        raise UsageError("--nodes needs --domain-id: every host of the run must join the "
+                         "same ROS_DOMAIN_ID (a leased one differs from host to host)")
+    if "analyzer" not in args.nodes:
+        for option, value in (("--record", args.record), ("--summary", args.summary)):
+            if value is not None:
+                raise UsageError(f"{option}: the analyzer records and summarises, and this "
+                                 "host does not run it (give it on the analyzer's host)")
+    return [n for n in run if n in args.nodes]
 
 
 # -- play -----------------------------------------------------------------------------------

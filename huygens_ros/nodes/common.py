@@ -25,9 +25,10 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from huygens_ros.errors import HuygensError, ParameterError
-from huygens_ros.ros import parameters
+from huygens_ros.ros import parameters, rig_config
 from huygens_ros.ros.env import ros_defaults
 from huygens_ros.ros.parameters import Kind, Param, Values
+from huygens_ros.ros.rig_config import Announcement, ConfigCheck, RigConfig
 
 INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
 _ROS_TYPES: dict[Kind, int] = {
@@ -134,6 +135,83 @@ def spin(executor, node: Node, timeout: float) -> None:  # noqa: ANN001
     if _stop.is_set() or not node.context.ok():
         raise ExternalShutdownException()
     executor.spin_once(timeout_sec=timeout)
+    if _config_guard is not None:
+        _config_guard.raise_if_refused()
+
+
+class ConfigGuard:
+    """The node's part in the run's config check (see ros/rig_config): it announces its
+    hash on the latched /rig/config and checks every other node's announcement.
+
+    Before the node's own loop starts it waits until every node of the run has announced
+    itself, so no clock kicks, and nothing is recorded, until all hosts are known to agree;
+    a node announcing another config later still ends this one (the next spin raises).
+    """
+
+    def __init__(self, node: Node, config: RigConfig) -> None:
+        from std_msgs.msg import String
+
+        from huygens_ros.ros import qos
+
+        me = rig_config.own(node.get_name(), config.digest)
+        self.check = ConfigCheck(me, config.nodes)
+        self.refused: HuygensError | None = None
+        self.pub = node.create_publisher(String, rig_config.TOPIC, qos.latched_qos())
+        # Each writer keeps its one announcement for late joiners; the reader must hold
+        # every writer's (see roll_call_qos).
+        self.sub = node.create_subscription(String, rig_config.TOPIC, self._heard,
+                                            qos.roll_call_qos())
+        self.pub.publish(String(data=me.to_json()))
+        self.started = time.monotonic()
+
+    def _heard(self, msg) -> None:  # noqa: ANN001
+        a = Announcement.from_json(msg.data)
+        if a is None or self.refused is not None:
+            return
+        try:
+            self.check.hear(a)
+        except HuygensError as e:
+            # Raised by the loop, not here: the executor would print a traceback of its own.
+            self.refused = e
+
+    def raise_if_refused(self) -> None:
+        if self.refused is not None:
+            raise self.refused
+
+    def wait(self, executor, node: Node, timeout: float | None) -> None:  # noqa: ANN001
+        """Spin until every node of the run has announced the same config."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        said = False
+        while self.check.missing():
+            spin(executor, node, 0.05)
+            if deadline is not None and time.monotonic() > deadline:
+                raise StartupTimeout(
+                    f"never heard the run's config from {', '.join(self.check.missing())} "
+                    f"within {timeout:g} s (started on their hosts with `huygens-rig run "
+                    "--nodes ... --domain-id` of this version?)")
+            if not said and time.monotonic() - self.started > 5.0:
+                said = True
+                node.get_logger().info(
+                    f"waiting for {', '.join(self.check.missing())} to join the run")
+
+
+class StartupTimeout(HuygensError):
+    """The run's other nodes never announced themselves (exit code 3, as a clock's)."""
+
+
+_config_guard: ConfigGuard | None = None
+
+
+def _guard_config(node: Node, executor) -> None:  # noqa: ANN001
+    """A node started by huygens-rig checks the run's config; one started by hand does not."""
+    global _config_guard
+    config = RigConfig.from_env()
+    if config is None:
+        return
+    _config_guard = ConfigGuard(node, config)
+    timeout = (node.get_parameter("startup_timeout").value
+               if node.has_parameter("startup_timeout") else None)
+    _config_guard.wait(executor, node, timeout)
 
 
 class RawTaps:
@@ -275,6 +353,7 @@ def run_node(factory: Callable[[], N], loop: Callable[[N, Any], int]) -> None:
         node = factory()
         executor = make_executor()
         executor.add_node(node)
+        _guard_config(node, executor)
         prof_dir = os.environ.get("HUYGENS_PROFILE")
         if prof_dir:
             import cProfile
@@ -286,6 +365,9 @@ def run_node(factory: Callable[[], N], loop: Callable[[N, Any], int]) -> None:
                 prof.dump_stats(f"{prof_dir}/{node.get_name()}.prof")
         else:
             code = loop(node, executor)
+    except StartupTimeout as e:
+        print(f"[{node.get_name() if node else 'huygens_ros'}] error: {e}", file=sys.stderr)
+        code = 3
     except HuygensError as e:
         print(f"[{node.get_name() if node else 'huygens_ros'}] error: {e}", file=sys.stderr)
         code = 2

@@ -94,8 +94,10 @@ class DomainLease:
     whatever TMPDIR or the file system say, one name exists once per network namespace
     (one host, as DDS sees it), and the kernel frees it when the process dies, however it
     dies.  The flock file of earlier versions is taken too, so that runs of both kinds
-    keep out of each other's way.  A domain some other participant already uses on the
-    wire is never leased.
+    keep out of each other's way, unless a process in another network namespace holds it:
+    that is another host's lease (the hosts of one run all lease its domain, and two
+    namespaces of one machine must lease as two machines).  A domain some other
+    participant already uses on the wire is never leased.
     """
 
     def __init__(self, domain_id: int | None = None) -> None:
@@ -169,6 +171,29 @@ def _flock(d: int) -> int | None:
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
+        elsewhere = _held_elsewhere(fd)
         os.close(fd)
-        return -1
+        return None if elsewhere else -1
     return fd
+
+
+def _held_elsewhere(fd: int) -> bool:
+    """Whether every holder of the flock on `fd` runs in another network namespace.
+
+    /proc/locks names each holder's pid and the file (device and inode); a holder whose
+    namespace cannot be seen counts as this host's.
+    """
+    st = os.fstat(fd)
+    key = f"{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino}"
+    try:
+        mine = os.stat("/proc/self/ns/net").st_ino
+        lines = open("/proc/locks").read().splitlines()
+    except OSError:
+        return False
+    holders = [int(f[4]) for f in (ln.split() for ln in lines)
+               if len(f) > 5 and f[1] == "FLOCK" and f[5] == key and f[4].isdigit()]
+    try:
+        return bool(holders) and all(os.stat(f"/proc/{pid}/ns/net").st_ino != mine
+                                     for pid in holders)
+    except OSError:
+        return False

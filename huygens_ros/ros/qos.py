@@ -14,6 +14,8 @@ from rclpy.qos import (
 
 from huygens_ros.ros.topics import DEPTH
 
+ROLL_CALL_DEPTH = 64  # > the 14 nodes of 12 clocks, a photogate and an analyzer
+
 
 def data_qos() -> QoSProfile:
     return QoSProfile(
@@ -42,3 +44,17 @@ def latched_qos() -> QoSProfile:
 def clock_qos() -> QoSProfile:
     # rosgraph's /clock is usually best effort; reliable here so a bag holds every tick.
     return data_qos()
+
+
+def roll_call_qos() -> QoSProfile:
+    """A latched topic on which every node of a run says one thing (/rig/config).
+
+    Its samples have no key, so all writers' share one instance: a reader as deep as the
+    writers (depth 1) keeps only the last that came and loses the others when several
+    arrive between two takes.  Deep enough for every node of the largest run.
+    """
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=ROLL_CALL_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+

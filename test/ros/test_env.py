@@ -154,3 +154,38 @@ def test_an_exhausted_pool_says_so(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(DomainLease, "_try", lambda self, d: "held")
     with pytest.raises(DomainInUse, match=r"^no free ROS_DOMAIN_ID in 1\.\.101"):
         DomainLease()
+
+
+def _can_unshare_net() -> str:
+    """'' if this process may start a child in a network namespace of its own, else why."""
+    if os.geteuid() != 0:
+        return "needs root (a network namespace of its own)"
+    try:
+        r = subprocess.run(["unshare", "--net", "true"], capture_output=True, timeout=10)
+    except FileNotFoundError:
+        return "no unshare command"
+    return "" if r.returncode == 0 else f"unshare --net fails: {r.stderr.decode()[:80]}"
+
+
+def test_another_network_namespace_is_another_host(tmp_path: Path) -> None:
+    """Two hosts of one run lease the same domain: a lease in another network namespace
+    (another host, as DDS sees it) must not keep this one from it, whatever files the two
+    share (the same TMPDIR here)."""
+    why = _can_unshare_net()
+    if why:
+        pytest.skip(why)
+    lease = free_test_domain()
+    d = lease.domain_id
+    lease.release()
+    holder = subprocess.Popen(["unshare", "--net", sys.executable, "-c", _HOLD, str(d)],
+                              text=True, stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    assert holder.stdout is not None and holder.stdin is not None
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with DomainLease(d) as here:  # the other host's lease is not this host's
+            assert here.domain_id == d
+            with pytest.raises(DomainInUse, match="another huygens_ros run"):
+                DomainLease(d)  # but on this host it is held
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=10)
