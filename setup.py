@@ -20,6 +20,7 @@ setup(
     name=PACKAGE,
     version=manifest_version(),
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    package_data={f"{PACKAGE}.ros": ["*.xml"]},  # the Fast DDS profile (ros/env.py)
     # The exact event loop in C for whole runs and maps; loaded with ctypes, no Python API.
     ext_modules=[
         Extension(

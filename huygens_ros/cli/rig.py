@@ -70,7 +70,7 @@ DELEGATED: dict[str, tuple[str, str]] = {
                "file was damaged"),
     "lockmap": ("huygens_ros.studies.lockmap", "sweep alpha and eps: where do the clocks lock?"),
     "bench": ("huygens_ros.studies.bench",
-              "benchmarks: `bench core`, `bench graph`, `bench faults`"),
+              "benchmarks: `bench core`, `bench graph`, `bench faults`, `bench hosts`"),
 }
 
 

@@ -136,6 +136,8 @@ class AnalyzerNode(Node):
             self.taps.add(Float64MultiArray, topics.motion(name), self._motion_cb(k), data)
         if self.playback:
             self.taps.add(String, topics.EVENTS, self.on_event, data)
+        else:  # live: a clock's word that it runs on without a peer (nodes/watch.py)
+            self.taps.add(String, topics.EVENTS, self.on_declared_lost, data)
         # The gate's progress releases crossings, so a stop that came before it (a status
         # already here) must be in the sequencer first.
         self.taps.add(Int64MultiArray, topics.PHOTOGATE_STATUS, self.on_gate, status, last=True)
@@ -325,6 +327,23 @@ class AnalyzerNode(Node):
             self.revived = True
             self.untrusted.append(why)
             self.get_logger().error(f"{why}: this run is not exact")
+
+    def on_declared_lost(self, raw: bytes) -> None:
+        """Live: a clock declared a peer lost and runs on without it; taken as this
+        analyzer's own verdict (recorded, so a replay reports it too)."""
+        try:
+            event = json.loads(deserialize_message(raw, String).data)
+            k = self.names.index(event["clock"])
+            by, why = str(event["by"]), str(event["why"])
+        except (ValueError, KeyError, TypeError):
+            return  # this analyzer's own events, heard back, name no "by"
+        if event.get("event") != "declared_lost" or self.clocks.lost[k] or not self.watcher:
+            return
+        self.watcher.declare(k)
+        t = max(self.clocks.motion_end[k], self.last_impact[k] / 1e9)
+        why = f"{by} declared it lost ({why})"
+        self._lose(k, t, why)
+        self._event({"event": "lost", "clock": self.names[k], "t": t, "why": why}, t)
 
     def _motion_cb(self, k: int):  # noqa: ANN202
         def cb(raw: bytes) -> None:

@@ -203,7 +203,8 @@ def loop(node: ClockNode, executor) -> int:  # noqa: ANN001
         # if nothing comes does the status go out (see lockstep).
         spin(executor, node, node.quiet if not quiet or node.rate > 0.0 else 0.05)
         quiet = node.callbacks == before
-    return 0
+    # It ran on without a peer that was alive: not the exact model's run (as the analyzer's 4).
+    return 4 if node.watcher.revived() else 0
 
 
 def main() -> None:

@@ -1,11 +1,15 @@
 """A node's watch on its peer clocks: identities, liveliness, and when a silence is death.
 
 The policy is :class:`huygens_ros.ros.peers.PeerWatch`; this only moves ROS events to it and
-says its verdicts in the node's log, one line each.
+says its verdicts in the node's log, one line each.  A clock that declares a peer lost
+also says so on /rig/events ("declared_lost"): it runs on without that peer, so the run
+is no longer the exact model's, and the analyzer, which judges the run, must know even
+when its own watch saw nothing (across hosts, lapses differ from one reader to another).
 """
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable, Sequence
 from typing import TypeVar
@@ -40,6 +44,8 @@ class Watcher:
         self._subs = [node.create_subscription(String, topics.identity(name),
                                                self._identity_cb(k), qos.latched_qos())
                       for k, name in enumerate(self.names) if k != me]
+        self._verdicts = (None if me is None else
+                          node.create_publisher(String, topics.EVENTS, qos.data_qos()))
 
     def _identity_cb(self, k: int) -> Callable[[String], None]:
         def cb(msg: String) -> None:
@@ -93,9 +99,29 @@ class Watcher:
             elif self.watch.state[k] == SUSPECT:
                 self.watch.declare(k)
                 lost.append(v)
+                self._announce(k, v.why)
         return lost
 
+    def _announce(self, k: int, why: str) -> None:
+        if self._verdicts is None or self.watch.me is None:
+            return
+        self._verdicts.publish(String(data=json.dumps({
+            "event": "declared_lost", "clock": self.names[k],
+            "by": self.names[self.watch.me], "why": why})))
+
+    def declare(self, k: int) -> None:
+        """k is lost on another node's word (a clock that ran on without it): from now on
+        a message of it means it lived."""
+        self.watch.declare(k)
+
+    def revived(self) -> list[str]:
+        """Why the run is not exact: peers declared lost that turned out alive."""
+        return list(self.watch.revived)
+
     def destroy(self) -> None:
+        if self._verdicts is not None:
+            self.node.destroy_publisher(self._verdicts)
+            self._verdicts = None
         for s in self._subs:
             self.node.destroy_subscription(s)
         self._subs.clear()

@@ -31,6 +31,9 @@ _LOCK_DIR = Path(tempfile.gettempdir()) / "huygens_ros-domains"
 # is a participant's unicast metatraffic port; Fast DDS binds it on every address.
 PB, DG, PG, D1 = 7400, 250, 2, 10
 PROBED_PARTICIPANTS = 4
+# Fast DDS's reliability timing for the graph (see the file); a user's own file wins.
+FASTDDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
+PROFILE_ENV = "FASTDDS_DEFAULT_PROFILES_FILE"
 
 
 class DomainInUse(HuygensError):
@@ -56,6 +59,8 @@ def ros_defaults(env: MutableMapping[str, str] | None = None) -> MutableMapping[
     # Measured here: asynchronous publishing costs less CPU (57 against 92 us a publish)
     # but more than doubles the round trip (709 against 295 us); lockstep needs latency.
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
+    if FASTDDS_PROFILE.is_file():
+        env.setdefault(PROFILE_ENV, str(FASTDDS_PROFILE))
     prefix = sys.prefix
     paths = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     if prefix not in paths:

@@ -25,12 +25,26 @@ def test_defaults_are_loopback_fast_dds_and_this_prefix() -> None:
     assert env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"
     assert env["RMW_FASTRTPS_PUBLICATION_MODE"] == "SYNCHRONOUS"
     assert env["AMENT_PREFIX_PATH"] == sys.prefix
+    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(ros_env.FASTDDS_PROFILE)
+
+
+def test_the_fast_dds_profile_is_installed_and_sets_reliability_timing() -> None:
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(ros_env.FASTDDS_PROFILE).getroot()
+    ns = {"f": "http://www.eprosima.com"}
+    period = root.find("f:profiles/f:data_writer/f:times/f:heartbeat_period", ns)
+    assert period is not None  # a tag Fast DDS 3 does not know would be ignored silently
+    assert int(period.findtext("f:sec", "", ns)) == 0
+    assert 0 < int(period.findtext("f:nanosec", "", ns)) <= 100_000_000
 
 
 def test_the_users_choices_are_kept() -> None:
     env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp",
-           "RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS", "AMENT_PREFIX_PATH": "/opt/ros/x"}
+           "RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS", "AMENT_PREFIX_PATH": "/opt/ros/x",
+           "FASTDDS_DEFAULT_PROFILES_FILE": ""}
     ros_defaults(env)
+    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == ""
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
     assert env["RMW_IMPLEMENTATION"] == "rmw_cyclonedds_cpp"
     assert env["RMW_FASTRTPS_PUBLICATION_MODE"] == "ASYNCHRONOUS"
