@@ -22,7 +22,13 @@ from huygens_ros.cli import args as cli_args
 from huygens_ros.cli.processes import Processes, describe
 from huygens_ros.errors import ConfigError, HuygensError, ParameterError
 from huygens_ros.ros import clock_setup, config, parameters, rig_config
-from huygens_ros.ros.env import VALID_DOMAINS, VALID_TEXT, DomainLease, ros_defaults
+from huygens_ros.ros.env import (
+    VALID_DOMAINS,
+    VALID_TEXT,
+    DomainLease,
+    leaves_host,
+    ros_defaults,
+)
 from huygens_ros.sim import theory
 from huygens_ros.sim.params import ClockParams
 
@@ -389,6 +395,9 @@ def _local_nodes(args: argparse.Namespace, run: list[str]) -> list[str]:
             if value is not None:
                 raise UsageError(f"{option}: the analyzer records and summarises, and this "
                                  "host does not run it (give it on the analyzer's host)")
+    if not leaves_host(os.environ):
+        _say("--nodes: discovery stays on this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, "
+             "no ROS_STATIC_PEERS): the other hosts' nodes will not be heard")
     return [n for n in run if n in args.nodes]
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import math
 import os
@@ -176,6 +177,12 @@ class ConfigGuard:
 
     def raise_if_refused(self) -> None:
         if self.refused is not None:
+            # The other side must learn of the mismatch too: it may not have taken our
+            # announcement yet, and a writer that is gone cannot deliver it any more.
+            from rclpy.duration import Duration
+
+            with contextlib.suppress(Exception):  # a context already shut down
+                self.pub.wait_for_all_acked(timeout=Duration(seconds=2))
             raise self.refused
 
     def wait(self, executor, node: Node, timeout: float | None) -> None:  # noqa: ANN001
@@ -183,7 +190,7 @@ class ConfigGuard:
         deadline = None if timeout is None else time.monotonic() + timeout
         said = False
         while self.check.missing():
-            spin(executor, node, 0.05)
+            spin(executor, node, 0.05)  # raises on a refused config
             if deadline is not None and time.monotonic() > deadline:
                 raise StartupTimeout(
                     f"never heard the run's config from {', '.join(self.check.missing())} "

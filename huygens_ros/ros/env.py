@@ -13,7 +13,7 @@ import os
 import socket
 import sys
 import tempfile
-from collections.abc import MutableMapping
+from collections.abc import Mapping, MutableMapping
 from pathlib import Path
 from typing import TypeVar, overload
 
@@ -31,7 +31,7 @@ _LOCK_DIR = Path(tempfile.gettempdir()) / "huygens_ros-domains"
 # is a participant's unicast metatraffic port; Fast DDS binds it on every address.
 PB, DG, PG, D1 = 7400, 250, 2, 10
 PROBED_PARTICIPANTS = 4
-# Fast DDS's reliability timing for the graph (see the file); a user's own file wins.
+# Fast DDS's reliability timing off loopback (see the file); a user's own file wins.
 FASTDDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
 PROFILE_ENV = "FASTDDS_DEFAULT_PROFILES_FILE"
 
@@ -59,13 +59,20 @@ def ros_defaults(env: MutableMapping[str, str] | None = None) -> MutableMapping[
     # Measured here: asynchronous publishing costs less CPU (57 against 92 us a publish)
     # but more than doubles the round trip (709 against 295 us); lockstep needs latency.
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
-    if FASTDDS_PROFILE.is_file():
+    if leaves_host(env) and FASTDDS_PROFILE.is_file():
         env.setdefault(PROFILE_ENV, str(FASTDDS_PROFILE))
     prefix = sys.prefix
     paths = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     if prefix not in paths:
         env["AMENT_PREFIX_PATH"] = os.pathsep.join([prefix, *paths])
     return env
+
+
+def leaves_host(env: Mapping[str, str]) -> bool:
+    """Whether DDS may reach other hosts (the user's choice): then packets can be lost,
+    and Fast DDS's reliability timing is huygens_ros's (on loopback its own is cheaper)."""
+    return (env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST") != "LOCALHOST"
+            or bool(env.get("ROS_STATIC_PEERS")))
 
 
 def metatraffic_port(domain: int, participant: int = 0) -> int:

@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
-  Fast DDS reliability timing for huygens_ros (the launcher points FASTDDS_DEFAULT_PROFILES_FILE
-  here unless the variable is set).  The lockstep waits on single messages: a lost one is
+  Fast DDS reliability timing for huygens_ros off loopback (every entry point points
+  FASTDDS_DEFAULT_PROFILES_FILE here once DDS may leave the host, unless the variable is set).  The lockstep waits on single messages: a lost one is
   repaired only after the writer's next heartbeat, so Fast DDS's default heartbeat period (3 s)
   makes each lost packet on a network cost seconds.  A short period, and answering heartbeats
   and NACKs at once, repairs a loss within about one period; the heartbeats are only sent while

@@ -19,6 +19,7 @@ import contextlib
 import itertools
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -29,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from huygens_ros.cli import args as cli_args
+from huygens_ros.ros.env import FASTDDS_PROFILE
 
 SUBNET = "10.211.0"  # inside the namespaces only: nothing else routes to it
 ADDRESS = {"a": f"{SUBNET}.1", "b": f"{SUBNET}.2"}
@@ -158,6 +160,12 @@ class Result:
         """How often a node said a peer fell silent (a liveliness lapse)."""
         return sum(t.count(" silent ") for t in self.logs.values())
 
+    def longest_silence(self) -> float:
+        """The longest lapse a node saw end (s), 0 if none."""
+        found = [float(m.group(1)) for t in self.logs.values()
+                 for m in re.finditer(r"is back after (\d+(?:\.\d+)?) s of silence", t)]
+        return max(found, default=0.0)
+
 
 def rig_command() -> list[str]:
     return [str(Path(sys.executable).parent / "huygens-rig"), "run"]
@@ -268,7 +276,11 @@ def _row(label: str, r: Result, want: dict[str, list[int]], floor: float | None)
     ratio = f"{r.seconds / floor:5.2f}x" if floor else "   - "
     return (f"{label:<34} {r.seconds:7.1f} s {ratio}  impacts "
             f"{'identical' if same else 'DIFFER'}  lost {len(lost)}  silences "
-            f"{r.silences():3d}  exit {'0' if ok else r.codes}")
+            f"{r.silences():3d} (longest {r.longest_silence():.1f} s)  exit "
+            f"{'0' if ok else r.codes}") + "".join(
+                f"\n    {h}: {ln}" for h, code in r.codes.items() if code
+                for ln in r.logs[h].splitlines() if ln.startswith("huygens-rig: ")
+                or " error" in ln)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -321,9 +333,10 @@ def _measure(args: argparse.Namespace, config: Path, tmp: Path) -> list[str]:
         show(_row("two hosts, no loss", lossless, want, floor))
         show(_row("two hosts, no loss, Fast DDS defaults", run_two_hosts(
             hosts, base, domain=args.domain_id, out=out(), env=plain_env), want, floor))
-    show(_row("one host", run_one_host(base, out=out()), want, floor))
-    show(_row("one host, Fast DDS defaults", run_one_host(base, out=out(), env=plain_env),
+    show(_row("one host (loopback: Fast DDS's timing)", run_one_host(base, out=out()),
               want, floor))
+    show(_row("one host with the profile", run_one_host(base, out=out(), env={
+        "FASTDDS_DEFAULT_PROFILES_FILE": str(FASTDDS_PROFILE)}), want, floor))
     dp = args.default_periods or args.periods
     want_d = want if dp == args.periods else core_impacts(config, dp)
     for pct in args.losses:
@@ -347,8 +360,6 @@ if __name__ == "__main__":
 def profile_variant(path: Path, *, heartbeat: float, response: float) -> Path:
     """huygens_ros's profile with another heartbeat period and response delays (s)."""
     import xml.etree.ElementTree as ET
-
-    from huygens_ros.ros.env import FASTDDS_PROFILE
 
     ns = "http://www.eprosima.com"
     ET.register_namespace("", ns)
@@ -376,9 +387,11 @@ def _levers(args: argparse.Namespace, config: Path, tmp: Path) -> None:
     pct = args.losses[0]
     want = core_impacts(config, args.periods)
     base = ["--config", str(config), "--periods", str(args.periods)]
+    (tmp / "floor").mkdir()
     with two_hosts() as hosts:
-        floor = run_two_hosts(hosts, base, domain=args.domain_id, out=tmp / "floor").seconds
-    print(f"two hosts, no loss: {floor:.1f} s", flush=True)
+        lossless = run_two_hosts(hosts, base, domain=args.domain_id, out=tmp / "floor")
+    floor = lossless.seconds
+    print(_row("two hosts, no loss", lossless, want, floor), flush=True)
     for k, (label, heartbeat, response, lease) in enumerate(LEVERS):
         out = tmp / f"lever{k}"
         out.mkdir()

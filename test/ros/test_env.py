@@ -25,6 +25,13 @@ def test_defaults_are_loopback_fast_dds_and_this_prefix() -> None:
     assert env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"
     assert env["RMW_FASTRTPS_PUBLICATION_MODE"] == "SYNCHRONOUS"
     assert env["AMENT_PREFIX_PATH"] == sys.prefix
+    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in env  # on loopback, Fast DDS's own timing
+
+
+@pytest.mark.parametrize("leave", [{"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"},
+                                   {"ROS_STATIC_PEERS": "10.0.0.2"}])
+def test_off_loopback_the_profile_sets_fast_dds_timing(leave: dict[str, str]) -> None:
+    env = ros_defaults(dict(leave))
     assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(ros_env.FASTDDS_PROFILE)
 
 

@@ -86,6 +86,7 @@ def test_two_hosts_with_3_percent_loss_each_way_stay_exact(tmp_path: Path) -> No
 def test_a_config_that_differs_between_hosts_is_refused(tmp_path: Path) -> None:
     _need_hosts()
     cfg = _pair(tmp_path)
+    domain = _domain()
     with two_hosts() as hosts:
         # The same file, another --periods on clock_1's host.
         procs = {}
@@ -93,7 +94,7 @@ def test_a_config_that_differs_between_hosts_is_refused(tmp_path: Path) -> None:
             procs[h] = subprocess.Popen(
                 [*hosts.exec_prefix(h), RIG, "run", "--config", str(cfg), "--periods",
                  str(periods), "--nodes", bench_hosts.HOST_NODES[h], "--domain-id",
-                 str(_domain())], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                 str(domain)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                 env={**env(), "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"},
                 stdin=subprocess.DEVNULL)
         out = {h: p.communicate(timeout=90)[0] for h, p in procs.items()}
