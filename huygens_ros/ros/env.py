@@ -13,7 +13,7 @@ import os
 import socket
 import sys
 import tempfile
-from collections.abc import MutableMapping
+from collections.abc import Mapping, MutableMapping
 from pathlib import Path
 from typing import TypeVar, overload
 
@@ -31,6 +31,9 @@ _LOCK_DIR = Path(tempfile.gettempdir()) / "huygens_ros-domains"
 # is a participant's unicast metatraffic port; Fast DDS binds it on every address.
 PB, DG, PG, D1 = 7400, 250, 2, 10
 PROBED_PARTICIPANTS = 4
+# Fast DDS's reliability timing off loopback (see the file); a user's own file wins.
+FASTDDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
+PROFILE_ENV = "FASTDDS_DEFAULT_PROFILES_FILE"
 
 
 class DomainInUse(HuygensError):
@@ -56,11 +59,20 @@ def ros_defaults(env: MutableMapping[str, str] | None = None) -> MutableMapping[
     # Measured here: asynchronous publishing costs less CPU (57 against 92 us a publish)
     # but more than doubles the round trip (709 against 295 us); lockstep needs latency.
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
+    if leaves_host(env) and FASTDDS_PROFILE.is_file():
+        env.setdefault(PROFILE_ENV, str(FASTDDS_PROFILE))
     prefix = sys.prefix
     paths = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     if prefix not in paths:
         env["AMENT_PREFIX_PATH"] = os.pathsep.join([prefix, *paths])
     return env
+
+
+def leaves_host(env: Mapping[str, str]) -> bool:
+    """Whether DDS may reach other hosts (the user's choice): then packets can be lost,
+    and Fast DDS's reliability timing is huygens_ros's (on loopback its own is cheaper)."""
+    return (env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST") != "LOCALHOST"
+            or bool(env.get("ROS_STATIC_PEERS")))
 
 
 def metatraffic_port(domain: int, participant: int = 0) -> int:
@@ -94,8 +106,10 @@ class DomainLease:
     whatever TMPDIR or the file system say, one name exists once per network namespace
     (one host, as DDS sees it), and the kernel frees it when the process dies, however it
     dies.  The flock file of earlier versions is taken too, so that runs of both kinds
-    keep out of each other's way.  A domain some other participant already uses on the
-    wire is never leased.
+    keep out of each other's way, unless a process in another network namespace holds it:
+    that is another host's lease (the hosts of one run all lease its domain, and two
+    namespaces of one machine must lease as two machines).  A domain some other
+    participant already uses on the wire is never leased.
     """
 
     def __init__(self, domain_id: int | None = None) -> None:
@@ -169,6 +183,29 @@ def _flock(d: int) -> int | None:
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
+        elsewhere = _held_elsewhere(fd)
         os.close(fd)
-        return -1
+        return None if elsewhere else -1
     return fd
+
+
+def _held_elsewhere(fd: int) -> bool:
+    """Whether every holder of the flock on `fd` runs in another network namespace.
+
+    /proc/locks names each holder's pid and the file (device and inode); a holder whose
+    namespace cannot be seen counts as this host's.
+    """
+    st = os.fstat(fd)
+    key = f"{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino}"
+    try:
+        mine = os.stat("/proc/self/ns/net").st_ino
+        lines = open("/proc/locks").read().splitlines()
+    except OSError:
+        return False
+    holders = [int(f[4]) for f in (ln.split() for ln in lines)
+               if len(f) > 5 and f[1] == "FLOCK" and f[5] == key and f[4].isdigit()]
+    try:
+        return bool(holders) and all(os.stat(f"/proc/{pid}/ns/net").st_ino != mine
+                                     for pid in holders)
+    except OSError:
+        return False

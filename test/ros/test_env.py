@@ -25,12 +25,33 @@ def test_defaults_are_loopback_fast_dds_and_this_prefix() -> None:
     assert env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"
     assert env["RMW_FASTRTPS_PUBLICATION_MODE"] == "SYNCHRONOUS"
     assert env["AMENT_PREFIX_PATH"] == sys.prefix
+    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in env  # on loopback, Fast DDS's own timing
+
+
+@pytest.mark.parametrize("leave", [{"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"},
+                                   {"ROS_STATIC_PEERS": "10.0.0.2"}])
+def test_off_loopback_the_profile_sets_fast_dds_timing(leave: dict[str, str]) -> None:
+    env = ros_defaults(dict(leave))
+    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(ros_env.FASTDDS_PROFILE)
+
+
+def test_the_fast_dds_profile_is_installed_and_sets_reliability_timing() -> None:
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(ros_env.FASTDDS_PROFILE).getroot()
+    ns = {"f": "http://www.eprosima.com"}
+    period = root.find("f:profiles/f:data_writer/f:times/f:heartbeat_period", ns)
+    assert period is not None  # a tag Fast DDS 3 does not know would be ignored silently
+    assert int(period.findtext("f:sec", "", ns)) == 0
+    assert 0 < int(period.findtext("f:nanosec", "", ns)) <= 100_000_000
 
 
 def test_the_users_choices_are_kept() -> None:
     env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp",
-           "RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS", "AMENT_PREFIX_PATH": "/opt/ros/x"}
+           "RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS", "AMENT_PREFIX_PATH": "/opt/ros/x",
+           "FASTDDS_DEFAULT_PROFILES_FILE": ""}
     ros_defaults(env)
+    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == ""
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
     assert env["RMW_IMPLEMENTATION"] == "rmw_cyclonedds_cpp"
     assert env["RMW_FASTRTPS_PUBLICATION_MODE"] == "ASYNCHRONOUS"
@@ -154,3 +175,38 @@ def test_an_exhausted_pool_says_so(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(DomainLease, "_try", lambda self, d: "held")
     with pytest.raises(DomainInUse, match=r"^no free ROS_DOMAIN_ID in 1\.\.101"):
         DomainLease()
+
+
+def _can_unshare_net() -> str:
+    """'' if this process may start a child in a network namespace of its own, else why."""
+    if os.geteuid() != 0:
+        return "needs root (a network namespace of its own)"
+    try:
+        r = subprocess.run(["unshare", "--net", "true"], capture_output=True, timeout=10)
+    except FileNotFoundError:
+        return "no unshare command"
+    return "" if r.returncode == 0 else f"unshare --net fails: {r.stderr.decode()[:80]}"
+
+
+def test_another_network_namespace_is_another_host(tmp_path: Path) -> None:
+    """Two hosts of one run lease the same domain: a lease in another network namespace
+    (another host, as DDS sees it) must not keep this one from it, whatever files the two
+    share (the same TMPDIR here)."""
+    why = _can_unshare_net()
+    if why:
+        pytest.skip(why)
+    lease = free_test_domain()
+    d = lease.domain_id
+    lease.release()
+    holder = subprocess.Popen(["unshare", "--net", sys.executable, "-c", _HOLD, str(d)],
+                              text=True, stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    assert holder.stdout is not None and holder.stdin is not None
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with DomainLease(d) as here:  # the other host's lease is not this host's
+            assert here.domain_id == d
+            with pytest.raises(DomainInUse, match="another huygens_ros run"):
+                DomainLease(d)  # but on this host it is held
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=10)
