@@ -69,6 +69,7 @@ DELEGATED: dict[str, tuple[str, str]] = {
     "repair": ("huygens_ros.bag.repair", "recover a bag whose recorder was killed or whose "
                "file was damaged"),
     "lockmap": ("huygens_ros.studies.lockmap", "sweep alpha and eps: where do the clocks lock?"),
+    "calibrate": ("huygens_ros.lab.calibrate.cli", "the twin's parameters from a recording"),
     "bench": ("huygens_ros.studies.bench",
               "benchmarks: `bench core`, `bench graph`, `bench faults`"),
 }

@@ -1,0 +1,119 @@
+"""One calibration, start to end: the noise by moments, then eps, alpha and omega by fit.
+
+Order: the gates' error, rho and the common noise from the periods (:mod:`.timing`,
+omega only converts units there, so 2 pi / mean period is enough for it); eps and alpha
+by the synthetic likelihood with omega refined through the kernel (:mod:`.inference`);
+intervals (:mod:`.intervals`).  The result is calibration.json's content.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from huygens_ros import __version__
+from huygens_ros.lab.calibrate import intervals, summaries, timing
+from huygens_ros.lab.calibrate.data import Record
+from huygens_ros.lab.calibrate.inference import Fit, Mapper, Problem, fit, serial
+from huygens_ros.lab.calibrate.timing import Estimate
+from huygens_ros.lab.calibrate.twin import Case, start_phase
+
+PINNED = 0.1  # an interval narrower than this fraction of the value "pins" it
+
+
+@dataclass
+class Result:
+    case: Case  # the estimate, as the twin runs it
+    estimates: dict[str, Estimate]
+    noise: timing.Noise
+    fit: Fit
+    data: Record
+    seconds: float
+
+    @property
+    def noise_common(self) -> float:
+        return self.noise.common.value
+
+
+def _say(e: Estimate) -> str:
+    width = e.hi - e.lo
+    if e.value != 0.0 and width < PINNED * abs(e.value):
+        return "pinned"
+    if e.lo <= 0.0 <= e.hi:
+        return "bounded above only (zero is inside the interval)"
+    return "bounded loosely"
+
+
+def calibrate(data: Record, *, mu: float, h: float, mapper: Mapper = serial) -> Result:
+    start = time.perf_counter()
+    omega0 = 2.0 * math.pi / data.pair_period()
+    noise = timing.noise(data, omega0)
+    base = Case(omega=omega0, rho=noise.rho.value, gate=noise.gate.value, mu=mu, h=h,
+                phase2=start_phase(data))
+    problem = Problem(data, base)
+    result = fit(problem, mapper=mapper)
+    case = problem.base.with_(eps=result.eps, alpha=result.alpha)
+    est = {
+        "eps": intervals.profile_interval(result, 0),
+        "alpha": intervals.profile_interval(result, 1, low=0.0),
+        "omega": intervals.omega_interval(result, data.pair_period()),
+        "rho": noise.rho,
+        "timing_uncertainty": noise.gate,
+        "noise_common": noise.common,
+    }
+    return Result(case, est, noise, result, data, time.perf_counter() - start)
+
+
+def _data_record(data: Record) -> dict[str, Any]:
+    cycles, _ = data.delay(1)
+    return {
+        "source": data.source,
+        "measured": data.measured,
+        "clocks": data.clocks,
+        "crossings": [len(t) for t in data.times],
+        "cycles": data.span + 1,
+        "paired_cycles": len(cycles),
+        "missing_cycles": [int(c[-1] - c[0] + 1 - len(c)) for c in data.cycles],
+        "mean_period_s": [data.mean_period(k) for k in range(data.clocks)],
+        "repairs": data.repairs,
+    }
+
+
+def _fit_record(r: Result) -> dict[str, Any]:
+    f = r.fit
+    sims = f.cov_sims[:, : len(summaries.NAMES)]
+    mean, sd = sims.mean(axis=0), sims.std(axis=0, ddof=1)
+    observed = summaries.summaries(r.data)
+    return {
+        "method": "simulated method of moments on the phase statistics (C kernel), zoomed "
+                  "grid in (eps, alpha), Monte Carlo test inversion; noise by period "
+                  "moments (docs/CALIBRATION.md)",
+        "statistics": list(summaries.NAMES),
+        "observed": observed,
+        "twin_at_estimate": {"mean": mean, "sd": sd, "records": len(sims)},
+        "z": (observed - mean) / np.where(sd > 0, sd, 1.0),
+        "d_min": float(f.final.d.min()), "threshold": f.final.threshold,
+        "twin_fits_data": f.final.fits,
+        "stages": [{"eps": [float(s.eps[0]), float(s.eps[-1])],
+                    "alpha": [float(s.alpha[0]), float(s.alpha[-1])]} for s in f.stages],
+        "simulations": f.simulations,
+        "seconds": r.seconds,
+    }
+
+
+def report(r: Result, *, fixed: dict[str, Any]) -> dict[str, Any]:
+    """calibration.json's content."""
+    return {
+        "parameters": {k: e.record() for k, e in r.estimates.items()},
+        "identified": {k: _say(e) for k, e in r.estimates.items()},
+        "fixed": fixed,
+        "twin": {"omega_1": r.case.omega + r.case.eps, "omega_2": r.case.omega - r.case.eps,
+                 "initial_phase_2": r.case.phase2},
+        "data": _data_record(r.data),
+        "fit": _fit_record(r),
+        "huygens_ros_version": __version__,
+    }

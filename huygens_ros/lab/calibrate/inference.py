@@ -1,0 +1,263 @@
+"""eps and alpha by simulation: the twin's phase statistics matched on a zooming grid.
+
+For a candidate (eps, alpha), with omega, rho and the gate error at their estimates, the
+twin (C kernel) makes ``MEAN_SEEDS`` records of the data's length from the data's start,
+restricted to the cycles the data hold; their mean statistics (:mod:`.summaries`) are
+compared with the data's:
+
+    d = r' C^-1 r / (1 + 1/MEAN_SEEDS),   r = mean(twin) - data, scaled
+
+C the statistics' covariance from ``COV_SEEDS`` records at the current best point (the
+estimate is the grid point of least d: simulated method of moments with its optimal
+weight).  The same seeds at every point (common random numbers) keep d smooth in the
+parameters.  The 95 % region is a Monte Carlo test inverted: a point is in when d, or d
+with the point's own spread (a locked pair's statistics scatter far less than a slipping
+pair's), is under the 95 % quantile of d for data sets of the best point (its
+``COV_SEEDS`` records against their mean), and never under the chi-squared quantile of
+as many degrees of freedom as statistics.  An interval is the region's projection:
+conservative, and never narrower than the data support.  The grid starts wide and zooms:
+each stage spans the cells with d under ``ZOOM`` thresholds (one cell more on each side),
+until the region stops shrinking.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from huygens_ros.lab.calibrate import summaries
+from huygens_ros.lab.calibrate.data import Record
+from huygens_ros.lab.calibrate.twin import Case, record
+
+MEAN_SEEDS = 8
+COV_SEEDS = 32
+GRID = 7
+ZOOM = 2.0  # the next grid spans every cell with d under this many thresholds
+RELATIVE = 8.0  # ... or under this many times the best cell's d
+MAX_STAGES = 12
+SEED_BASE = 1_000_000  # the fit's own seeds: never a data set's
+ALPHA_MAX = 2.0e-3  # above ~2.26e-3 the knocks outrun friction (amplitude runaway)
+EPS_MIN_RANGE = 4.0e-3
+
+Task = tuple[Callable[..., Any], tuple[object, ...]]
+Mapper = Callable[[Sequence[Task]], list[Any]]
+
+
+def serial(tasks: Sequence[Task]) -> list[Any]:
+    return [fn(*args) for fn, args in tasks]
+
+
+def point_task(case: dict[str, float], cycles: list[np.ndarray], periods: int,
+               seeds: list[int]) -> list[list[float]]:
+    """Statistics (and the pair's mean period, last) of the twin at one case, per seed."""
+    like = Record(times=[c.astype(float) for c in cycles], cycles=cycles, source="data")
+    out = []
+    for seed in seeds:
+        sim = summaries.restrict(record(Case(**case), periods, seed=seed), like)
+        out.append([*summaries.summaries(sim).tolist(), sim.pair_period()])
+    return out
+
+
+@dataclass
+class Problem:
+    """The data's statistics and what the twin is run with besides eps and alpha."""
+
+    data: Record
+    base: Case
+    observed: np.ndarray = field(init=False)
+    periods: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.observed = summaries.summaries(self.data)
+        self.periods = int(self.data.cycles[0][-1]) + 2
+
+    def tasks(self, points: Sequence[tuple[float, float]], seeds: list[int]) -> list[Task]:
+        cycles = [np.asarray(c) for c in self.data.cycles]
+        return [(point_task, (asdict(self.base.with_(eps=e, alpha=a)), cycles, self.periods,
+                              seeds)) for e, a in points]
+
+
+@dataclass
+class Stage:
+    eps: np.ndarray  # grid axes
+    alpha: np.ndarray
+    d: np.ndarray  # (eps, alpha): d under the best point's covariance (the estimate)
+    d_own: np.ndarray  # d with each point's own spread
+    threshold: float  # the 95 % region: d or d_own under it
+    period: np.ndarray  # the twin's mean pair period at each point
+
+    @property
+    def fits(self) -> bool:
+        """Some point of the grid passes the test: the twin can make data like these."""
+        return bool(min(self.d.min(), self.d_own.min()) <= self.threshold)
+
+    @property
+    def region(self) -> np.ndarray:
+        if self.fits:
+            return np.asarray((self.d <= self.threshold) | (self.d_own <= self.threshold))
+        # No point passes (the twin misses something, or the grid is still too coarse):
+        # every point within a threshold of the best, rather than a region of one cell.
+        return np.asarray(self.d <= self.d.min() + self.threshold)
+
+
+@dataclass
+class Fit:
+    eps: float
+    alpha: float
+    omega: float
+    stages: list[Stage]
+    metric: Metric
+    cov_sims: np.ndarray  # (COV_SEEDS, statistics + period) at the best point
+    simulations: int
+
+    @property
+    def final(self) -> Stage:
+        return self.stages[-1]
+
+
+def _seeds(n: int, offset: int) -> list[int]:
+    return [SEED_BASE + offset + i for i in range(n)]
+
+
+def _floor(observed: np.ndarray) -> np.ndarray:
+    # For noise-free data: the twin's crossing lag is a model of the gate's (see twin.py),
+    # good to ~1e-5 of each statistic.
+    return np.asarray(1e-5 * np.abs(observed) + 1e-9)
+
+
+@dataclass
+class Metric:
+    """The statistics' covariance at the best point, and the null distribution of d there."""
+
+    cov: np.ndarray
+    threshold: float  # d a data set of the best point stays under 95 % of the time
+
+    @classmethod
+    def at(cls, sims: np.ndarray, observed: np.ndarray) -> Metric:
+        stats = sims[:, : len(observed)]
+        cov = np.cov(stats, rowvar=False) + np.diag(_floor(observed) ** 2)
+        null = distance(stats[:, None, :], stats.mean(axis=0), cov, records=0)
+        k = len(observed)
+        return cls(cov, max(float(np.quantile(null, 0.95)), float(CHI2_95[k])))
+
+
+# chi-squared 95 % quantiles by degrees of freedom: a floor under the simulated threshold.
+CHI2_95 = {1: 3.841, 2: 5.991, 3: 7.815, 4: 9.488, 5: 11.07, 6: 12.59, 7: 14.07, 8: 15.51}
+
+
+def distance(sims: np.ndarray, observed: np.ndarray, cov: np.ndarray, *, records: int,
+             own_spread: bool = False) -> np.ndarray:
+    """d of the observed statistics from the mean of each point's records.
+
+    sims: (..., records, statistics).  With `own_spread`, each statistic is scaled by the
+    point's own records' std (the correlation stays the best point's): a point whose
+    statistics scatter more is judged by its own scatter.  `records` > 0 discounts the
+    Monte Carlo error of a mean of that many records.
+    """
+    stats = sims[..., : len(observed)]
+    mean = stats.mean(axis=-2)
+    sd0 = np.sqrt(np.diag(cov))
+    corr = cov / np.outer(sd0, sd0)
+    if own_spread:
+        n = stats.shape[-2]
+        sd = np.hypot(stats.std(axis=-2, ddof=1), _floor(observed))
+        # A std from n records underestimates the spread's inverse square by (n-1)/(n-3).
+        scale = sd * math.sqrt((n - 1) / max(n - 3, 1))
+    else:
+        scale = sd0
+    inv = np.linalg.pinv(corr, rcond=1e-10)
+    r = (mean - observed) / scale
+    d = np.einsum("...i,ij,...j->...", r, inv, r)
+    return np.asarray(d / (1.0 + 1.0 / records) if records else d)
+
+
+def _axis(lo: float, hi: float) -> np.ndarray:
+    return np.linspace(lo, hi, GRID)
+
+
+def _box_of(stage: Stage, keep: np.ndarray) -> tuple[float, float, float, float]:
+    ie, ia = np.nonzero(keep)
+    de = stage.eps[1] - stage.eps[0]
+    da = stage.alpha[1] - stage.alpha[0]
+    return (stage.eps[ie.min()] - de, stage.eps[ie.max()] + de,
+            max(0.0, stage.alpha[ia.min()] - da), stage.alpha[ia.max()] + da)
+
+
+def initial_box(problem: Problem) -> tuple[float, float, float, float]:
+    """Wide enough for any lock or slip of these clocks; eps from the drift as a start."""
+    drift = abs(problem.observed[0])
+    e = max(EPS_MIN_RANGE, 3.0 * drift * problem.base.omega / (4.0 * math.pi))
+    return -e, e, 0.0, ALPHA_MAX
+
+
+class _Fitter:
+    def __init__(self, problem: Problem, mapper: Mapper) -> None:
+        self.problem = problem
+        self.mapper = mapper
+        self.simulations = 0
+
+    def run_points(self, points: list[tuple[float, float]], seeds: list[int]) -> np.ndarray:
+        results = self.mapper(self.problem.tasks(points, seeds))
+        self.simulations += len(points) * len(seeds)
+        return np.array(results, dtype=float)  # (points, seeds, statistics + 1)
+
+    def at(self, eps: float, alpha: float) -> np.ndarray:
+        return self.run_points([(eps, alpha)], _seeds(COV_SEEDS, 1000))[0]
+
+    def stage(self, box: tuple[float, float, float, float]) -> tuple[Stage, np.ndarray]:
+        eps, alpha = _axis(box[0], box[1]), _axis(box[2], box[3])
+        points = [(float(e), float(a)) for e in eps for a in alpha]
+        sims = self.run_points(points, _seeds(MEAN_SEEDS, 0))
+        sims = sims.reshape(GRID, GRID, MEAN_SEEDS, -1)
+        empty = np.empty((GRID, GRID))
+        return Stage(eps, alpha, empty, empty, 0.0, sims[..., -1].mean(axis=-1)), sims
+
+    def refine_omega(self, sims: np.ndarray) -> None:
+        """omega that gives the twin the data's mean period (the kernel, not a formula)."""
+        p = self.problem
+        ratio = float(np.mean(sims[:, -1])) / p.data.pair_period()
+        p.base = p.base.with_(omega=p.base.omega * ratio)
+
+
+def _judge(stage: Stage, sims: np.ndarray, metric: Metric, observed: np.ndarray) -> None:
+    stage.d = distance(sims, observed, metric.cov, records=MEAN_SEEDS)
+    stage.d_own = distance(sims, observed, metric.cov, records=MEAN_SEEDS, own_spread=True)
+    stage.threshold = metric.threshold
+
+
+def fit(problem: Problem, *, mapper: Mapper = serial) -> Fit:
+    f = _Fitter(problem, mapper)
+    box = initial_box(problem)
+    stages: list[Stage] = []
+    best = (0.0, 0.5 * ALPHA_MAX)
+    cov_sims = f.at(*best)
+    for k in range(MAX_STAGES):
+        stage, sims = f.stage(box)
+        _judge(stage, sims, Metric.at(cov_sims, problem.observed), problem.observed)
+        i, j = np.unravel_index(int(np.argmin(stage.d)), stage.d.shape)
+        best = (float(stage.eps[i]), float(stage.alpha[j]))
+        cov_sims = f.at(*best)
+        if k == 0:
+            f.refine_omega(cov_sims)
+        metric = Metric.at(cov_sims, problem.observed)
+        _judge(stage, sims, metric, problem.observed)
+        stages.append(stage)
+        i, j = np.unravel_index(int(np.argmin(stage.d)), stage.d.shape)
+        best = (float(stage.eps[i]), float(stage.alpha[j]))
+        # Far from any fit (noise-free data, a coarse grid across a thin valley) the best
+        # cells are kept by their ratio to the best: the valley is not lost between stages.
+        keep = np.minimum(stage.d, stage.d_own) <= max(ZOOM * stage.threshold,
+                                                       RELATIVE * float(stage.d.min()))
+        keep[i, j] = True
+        new = _box_of(stage, keep)
+        shrink = ((new[1] - new[0]) * (new[3] - new[2])) / ((box[1] - box[0]) * (box[3] - box[2]))
+        if k >= 2 and shrink > 0.5 and stage.d.min() <= stage.threshold:
+            break
+        box = new
+    f.refine_omega(cov_sims)
+    return Fit(eps=best[0], alpha=best[1], omega=problem.base.omega, stages=stages,
+               metric=metric, cov_sims=cov_sims, simulations=f.simulations)

@@ -1,0 +1,58 @@
+"""Intervals from the fit's grid: the 95 % region's projections, and omega's range.
+
+eps's and alpha's intervals are the projections of the 95 % region (:mod:`.inference`)
+on each axis, widened by half a grid cell on each side (the grid cannot say more).  Where
+the region touches the edge of the final grid, the previous, wider stage decides that
+side: an interval is never cut short by the zoom.  omega's interval holds every omega
+that makes the twin's mean period the data's at a point of the region, widened by the
+scatter of the mean period among the twin's records.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from huygens_ros.lab.calibrate.inference import Fit, Stage
+from huygens_ros.lab.calibrate.timing import Z95, Estimate
+
+
+def _interval(stage: Stage, axis: int) -> tuple[float, float, bool, bool]:
+    """(lo, hi, lo at the grid's edge, hi at the grid's edge)."""
+    values = stage.eps if axis == 0 else stage.alpha
+    inside = np.nonzero(stage.region.any(axis=1 - axis))[0]
+    if not len(inside):  # nothing passes: the best point alone, a cell wide
+        best = stage.d.min(axis=1 - axis)
+        inside = np.array([int(np.argmin(best))])
+    half = 0.5 * (values[1] - values[0])
+    i, j = int(inside.min()), int(inside.max())
+    return (float(values[i] - half), float(values[j] + half), i == 0,
+            j == len(values) - 1)
+
+
+def profile_interval(fit: Fit, axis: int, *, low: float = -math.inf) -> Estimate:
+    """eps (axis 0) or alpha (axis 1): the estimate and its 95 % interval."""
+    value = fit.eps if axis == 0 else fit.alpha
+    lo, hi, lo_edge, hi_edge = _interval(fit.final, axis)
+    for stage in reversed(fit.stages[:-1]):
+        if not (lo_edge or hi_edge):
+            break
+        wlo, whi, wlo_edge, whi_edge = _interval(stage, axis)
+        if lo_edge:
+            lo, lo_edge = min(lo, wlo), wlo_edge
+        if hi_edge:
+            hi, hi_edge = max(hi, whi), whi_edge
+    return Estimate(value, max(min(lo, value), low), max(hi, value))
+
+
+def omega_interval(fit: Fit, data_period: float) -> Estimate:
+    st = fit.final
+    region = st.region
+    if not region.any():
+        region = st.d == st.d.min()
+    # The twin's period at each point was run with the omega of its stage; scale alike.
+    omegas = fit.omega * st.period[region] / float(np.mean(fit.cov_sims[:, -1]))
+    spread = float(np.std(fit.cov_sims[:, -1], ddof=1)) / data_period * fit.omega
+    return Estimate(fit.omega, float(omegas.min()) - Z95 * spread,
+                    float(omegas.max()) + Z95 * spread)
