@@ -37,8 +37,10 @@ MEAN_SEEDS = 8
 COV_SEEDS = 32
 GRID = 7
 ZOOM = 2.0  # the next grid spans every cell with d under this many thresholds
-RELATIVE = 8.0  # ... or under this many times the best cell's d
-MAX_STAGES = 12
+SHRINK = 2.0  # a grid that no point fits: the next is this much smaller, on the model's best
+SURROGATE = 301
+FLOOR = 2e-3
+MAX_STAGES = 14
 SEED_BASE = 1_000_000  # the fit's own seeds: never a data set's
 ALPHA_MAX = 2.0e-3  # above ~2.26e-3 the knocks outrun friction (amplitude runaway)
 EPS_MIN_RANGE = 4.0e-3
@@ -124,9 +126,10 @@ def _seeds(n: int, offset: int) -> list[int]:
 
 
 def _floor(observed: np.ndarray) -> np.ndarray:
-    # For noise-free data: the twin's crossing lag is a model of the gate's (see twin.py),
-    # good to ~1e-5 of each statistic.
-    return np.asarray(1e-5 * np.abs(observed) + 1e-9)
+    # The resolution asked of a statistic, however little the twin's records scatter
+    # (noise-free data): 0.2 % of it.  Finer than any noisy record resolves, coarse
+    # enough that the valley of good fits is a few cells wide, not a crack between them.
+    return np.asarray(FLOOR * np.abs(observed) + 1e-6)
 
 
 @dataclass
@@ -223,6 +226,49 @@ class _Fitter:
         p.base = p.base.with_(omega=p.base.omega * ratio)
 
 
+def _quadratic_terms(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=-1)
+
+
+def surrogate_best(stage: Stage, sims: np.ndarray, observed: np.ndarray,
+                   metric: Metric) -> tuple[float, float, bool]:
+    """The least d of a quadratic model of each statistic fitted to the stage's means.
+
+    Where no grid point fits (noise-free data pin the statistics so tightly that the
+    valley of good fits is far thinner than a cell), the statistics themselves are still
+    smooth in (eps, alpha): their model finds the valley between the grid points, and up
+    to half a box beyond it.  Returns (eps, alpha, whether that lies inside the box).
+    """
+    ce, he = 0.5 * (stage.eps[-1] + stage.eps[0]), 0.5 * (stage.eps[-1] - stage.eps[0])
+    ca, ha = 0.5 * (stage.alpha[-1] + stage.alpha[0]), 0.5 * (stage.alpha[-1] - stage.alpha[0])
+    u, v = np.meshgrid((stage.eps - ce) / he, (stage.alpha - ca) / ha, indexing="ij")
+    means = sims[..., : len(observed)].mean(axis=-2).reshape(-1, len(observed))
+    x = _quadratic_terms(u.ravel(), v.ravel())
+    coef, *_ = np.linalg.lstsq(x, means, rcond=None)
+    fine = np.linspace(-1.5, 1.5, SURROGATE)
+    fu, fv = np.meshgrid(fine, fine, indexing="ij")
+    alpha = ca + ha * fv
+    model = _quadratic_terms(fu, fv) @ coef
+    scale = np.sqrt(np.diag(metric.cov))
+    r = (model - observed) / scale
+    inv = np.linalg.pinv(metric.cov / np.outer(scale, scale), rcond=1e-10)
+    d = np.einsum("...i,ij,...j->...", r, inv, r)
+    d[alpha < 0.0] = np.inf
+    i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+    inside = max(abs(fu[i, j]), abs(fv[i, j])) <= 1.0
+    return float(ce + he * fu[i, j]), float(ca + ha * fv[i, j]), inside
+
+
+def _recentred(box: tuple[float, float, float, float], centre: tuple[float, float, bool]
+               ) -> tuple[float, float, float, float]:
+    """A box on the model's best: smaller if that lies inside the old box, else only moved
+    (a trust region: the model is trusted only where it was fitted)."""
+    shrink = SHRINK if centre[2] else 1.0
+    he, ha = (box[1] - box[0]) / (2.0 * shrink), (box[3] - box[2]) / (2.0 * shrink)
+    return (centre[0] - he, centre[0] + he, max(0.0, centre[1] - ha),
+            max(0.0, centre[1] - ha) + 2.0 * ha)
+
+
 def _judge(stage: Stage, sims: np.ndarray, metric: Metric, observed: np.ndarray) -> None:
     stage.d = distance(sims, observed, metric.cov, records=MEAN_SEEDS)
     stage.d_own = distance(sims, observed, metric.cov, records=MEAN_SEEDS, own_spread=True)
@@ -248,12 +294,13 @@ def fit(problem: Problem, *, mapper: Mapper = serial) -> Fit:
         stages.append(stage)
         i, j = np.unravel_index(int(np.argmin(stage.d)), stage.d.shape)
         best = (float(stage.eps[i]), float(stage.alpha[j]))
-        # Far from any fit (noise-free data, a coarse grid across a thin valley) the best
-        # cells are kept by their ratio to the best: the valley is not lost between stages.
-        keep = np.minimum(stage.d, stage.d_own) <= max(ZOOM * stage.threshold,
-                                                       RELATIVE * float(stage.d.min()))
-        keep[i, j] = True
-        new = _box_of(stage, keep)
+        if stage.fits:
+            keep = np.minimum(stage.d, stage.d_own) <= ZOOM * stage.threshold
+            keep[i, j] = True
+            new = _box_of(stage, keep)
+        else:
+            # No cell fits: zoom on where the statistics' model says the fits are.
+            new = _recentred(box, surrogate_best(stage, sims, problem.observed, metric))
         shrink = ((new[1] - new[0]) * (new[3] - new[2])) / ((box[1] - box[0]) * (box[3] - box[2]))
         if k >= 2 and shrink > 0.5 and stage.d.min() <= stage.threshold:
             break

@@ -64,7 +64,8 @@ def _stamped(case: Case, crossings: list[np.ndarray], seed: int) -> list[np.ndar
         if case.gate > 0.0:
             rng = np.random.default_rng([seed, k, _GATE_STREAM])
             t = t + case.gate * rng.standard_normal(len(t))
-        out.append(np.round(t * 1e9) / 1e9)
+        # As the photogate node stamps: to the nanosecond, never before 0.
+        out.append(np.maximum(np.round(t * 1e9), 0.0) / 1e9)
     return out
 
 

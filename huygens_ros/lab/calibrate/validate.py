@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from huygens_ros.errors import HuygensError
 from huygens_ros.lab.calibrate import output
 from huygens_ros.lab.calibrate.calibration import calibrate
 from huygens_ros.lab.calibrate.data import load
@@ -56,7 +57,10 @@ def task(name: str, eps: float, rho: float, periods: int, seed: int) -> dict[str
         dirty_log(truth, periods, seed, log)
         data = load(log)
     start = time.perf_counter()
-    r = calibrate(data, mu=truth.mu, h=truth.h)
+    try:
+        r = calibrate(data, mu=truth.mu, h=truth.h)
+    except HuygensError as exc:  # counted as a miss of every interval, and shown
+        return {"case": name, "eps_true": eps, "rho_true": rho, "seed": seed, "error": str(exc)}
     true = {"eps": truth.eps, "alpha": truth.alpha, "omega": truth.omega, "rho": truth.rho,
             "timing_uncertainty": truth.gate}
     row: dict[str, Any] = {"case": name, "eps_true": eps, "rho_true": rho, "seed": seed,
@@ -82,7 +86,8 @@ def table(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out = []
     for name in CASES:
         for rho in RHOS:
-            sel = [r for r in rows if r["case"] == name and r["rho_true"] == rho]
+            every = [r for r in rows if r["case"] == name and r["rho_true"] == rho]
+            sel = [r for r in every if "error" not in r]
             if not sel:
                 continue
             for p in CHECKED:
@@ -91,7 +96,7 @@ def table(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 out.append({"case": name, "rho": rho, "parameter": p,
                             "true": sel[0][p]["true"], "median": float(np.median(vals)),
                             "median_width": float(np.median(widths)),
-                            "covered": sum(r[p]["covered"] for r in sel), "sets": len(sel),
+                            "covered": sum(r[p]["covered"] for r in sel), "sets": len(every),
                             "seconds_median": float(np.median([r["seconds"] for r in sel]))})
     return out
 
