@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench soak clean bags
+.PHONY: install demo test lint bench soak clean bags validate
 
 install: $(STAMP)
 
@@ -51,3 +51,8 @@ bags: install
 # The fault soak of the trust issue: short runs, each hit by one random fault (~5 min).
 soak: install
 	$(BIN)/huygens-rig bench faults --runs 45
+
+# The calibration's coverage check (docs/CALIBRATION.md): 6 cases x 20 twin-made data sets.
+validate: install
+	rm -rf runs/validate
+	$(BIN)/huygens-rig calibrate --validate --out runs/validate --seeds 20 --periods 1000

@@ -71,7 +71,7 @@ DELEGATED: dict[str, tuple[str, str]] = {
     "lockmap": ("huygens_ros.studies.lockmap", "sweep alpha and eps: where do the clocks lock?"),
     "calibrate": ("huygens_ros.lab.calibrate.cli", "the twin's parameters from a recording"),
     "bench": ("huygens_ros.studies.bench",
-              "benchmarks: `bench core`, `bench graph`, `bench faults`"),
+              "benchmarks: `bench core`, `bench graph`, `bench faults`, `bench calibrate`"),
 }
 
 

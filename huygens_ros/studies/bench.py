@@ -160,12 +160,16 @@ def main(argv: list[str] | None = None) -> int:
         from huygens_ros.studies import bench_core
 
         return bench_core.main(argv[1:])
+    if argv[:1] == ["calibrate"]:
+        from huygens_ros.studies import bench_calibrate
+
+        return bench_calibrate.main(argv[1:])
     if argv[:1] == ["faults"]:
         from huygens_ros.studies import soak
 
         return soak.main(argv[1:])
     ap = argparse.ArgumentParser(prog="huygens-rig bench")
-    ap.add_argument("what", choices=["core", "graph", "faults", "_pong"])
+    ap.add_argument("what", choices=["core", "graph", "faults", "calibrate", "_pong"])
     ap.add_argument("--periods", type=cli_args.integer(1), default=20000)
     ap.add_argument("--round-trips", type=cli_args.integer(1), default=5000)
     ap.add_argument("--config", default=None,

@@ -14,7 +14,8 @@ at lag l and ``x_l`` the cross-covariance of two clocks' periods at lag l:
     c^2     = omega^2 (sum_{|l|<=2} x_l - 5 x_far)
 
 Intervals are from batch means (batches of 200 cycles, far longer than any correlation
-that matters here) through the delta method, clipped at zero.
+that matters here; shorter in a record of fewer than 2000) through the delta method,
+clipped at zero.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 from huygens_ros.lab.calibrate.data import Record
 
 BATCH = 200  # cycles per batch of the batch-means errors
+MIN_BATCH = 20
 Z95 = 1.959963984540054
 _FAR = 8  # the cross-covariance this far apart holds only the slow, smooth part
 
@@ -64,12 +66,11 @@ def _batched(values: list[np.ndarray], weights: list[float]) -> tuple[float, flo
         combo += w * v[:n]
     ok = ~np.isnan(combo)
     mean = float(np.mean(combo[ok]))
-    nb = n // BATCH
-    if nb < 4:
-        return mean, math.inf
+    size = max(MIN_BATCH, min(BATCH, n // 10))  # at least ten batches of a short record
+    nb = max(2, n // size)
     means = []
     for b in range(nb):
-        part = combo[b * BATCH:(b + 1) * BATCH]
+        part = combo[b * size:(b + 1) * size]
         part = part[~np.isnan(part)]
         if len(part):
             means.append(float(np.mean(part)))
