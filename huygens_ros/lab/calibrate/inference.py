@@ -91,6 +91,7 @@ class Stage:
     d_own: np.ndarray  # d with each point's own spread
     threshold: float  # the 95 % region: d or d_own under it
     period: np.ndarray  # the twin's mean pair period at each point
+    omega: float = 0.0  # the omega the stage's records were made with
 
     @property
     def fits(self) -> bool:
@@ -217,7 +218,8 @@ class _Fitter:
         sims = self.run_points(points, _seeds(MEAN_SEEDS, 0))
         sims = sims.reshape(GRID, GRID, MEAN_SEEDS, -1)
         empty = np.empty((GRID, GRID))
-        return Stage(eps, alpha, empty, empty, 0.0, sims[..., -1].mean(axis=-1)), sims
+        return Stage(eps, alpha, empty, empty, 0.0, sims[..., -1].mean(axis=-1),
+                     self.problem.base.omega), sims
 
     def refine_omega(self, sims: np.ndarray) -> None:
         """omega that gives the twin the data's mean period (the kernel, not a formula)."""

@@ -5,7 +5,8 @@ on each axis, widened by half a grid cell on each side (the grid cannot say more
 the region touches the edge of the final grid, the previous, wider stage decides that
 side: an interval is never cut short by the zoom.  omega's interval holds every omega
 that makes the twin's mean period the data's at a point of the region, widened by the
-scatter of the mean period among the twin's records.
+scatter of the mean period among the twin's records (every stage's region: the coarse
+ones keep it honest where the zoom went too far).
 """
 
 from __future__ import annotations
@@ -47,12 +48,12 @@ def profile_interval(fit: Fit, axis: int, *, low: float = -math.inf) -> Estimate
 
 
 def omega_interval(fit: Fit, data_period: float) -> Estimate:
-    st = fit.final
-    region = st.region
-    if not region.any():
-        region = st.d == st.d.min()
-    # The twin's period at each point was run with the omega of its stage; scale alike.
-    omegas = fit.omega * st.period[region] / float(np.mean(fit.cov_sims[:, -1]))
+    omegas = []
+    for st in fit.stages:
+        region = st.region if st.region.any() else st.d == st.d.min()
+        # The omega that gives the twin of each point the data's mean period.
+        omegas.append(st.omega * st.period[region] / data_period)
+    every = np.concatenate(omegas)
     spread = float(np.std(fit.cov_sims[:, -1], ddof=1)) / data_period * fit.omega
-    return Estimate(fit.omega, float(omegas.min()) - Z95 * spread,
-                    float(omegas.max()) + Z95 * spread)
+    return Estimate(fit.omega, min(float(every.min()), fit.omega) - Z95 * spread,
+                    max(float(every.max()), fit.omega) + Z95 * spread)

@@ -38,6 +38,9 @@ def staged(out: Path) -> Iterator[Path]:
     try:
         parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".calibrating", dir=parent))
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o777 & ~mask)  # a directory like any other, not mkdtemp's private one
     except OSError as exc:
         raise CalibrationError(f"{out}: cannot create: {exc.strerror}") from None
     try:
