@@ -210,7 +210,7 @@ class _Fitter:
         return np.array(results, dtype=float)  # (points, seeds, statistics + 1)
 
     def at(self, eps: float, alpha: float) -> np.ndarray:
-        return self.run_points([(eps, alpha)], _seeds(COV_SEEDS, 1000))[0]
+        return np.asarray(self.run_points([(eps, alpha)], _seeds(COV_SEEDS, 1000))[0])
 
     def stage(self, box: tuple[float, float, float, float]) -> tuple[Stage, np.ndarray]:
         eps, alpha = _axis(box[0], box[1]), _axis(box[2], box[3])

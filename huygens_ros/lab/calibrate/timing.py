@@ -54,8 +54,7 @@ def _products(x: np.ndarray, y: np.ndarray, lag: int) -> np.ndarray:
     if lag < 0:
         return _products(y, x, -lag)
     n = min(len(x), len(y) - lag)
-    p = x[:n] * y[lag:lag + n]
-    return p
+    return np.asarray(x[:n] * y[lag:lag + n])
 
 
 def _batched(values: list[np.ndarray], weights: list[float]) -> tuple[float, float]:
@@ -78,7 +77,7 @@ def _batched(values: list[np.ndarray], weights: list[float]) -> tuple[float, flo
 
 
 def _centred(p: np.ndarray) -> np.ndarray:
-    return p - np.nanmean(p)
+    return np.asarray(p - np.nanmean(p))
 
 
 def _sqrt_estimate(var: float, se: float) -> Estimate:

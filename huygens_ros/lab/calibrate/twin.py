@@ -42,9 +42,9 @@ class Case:
     phase2: float = 0.0  # clock 2's initial phase (rad); clock 1 starts just after a kick
 
     def clocks(self) -> tuple[ClockParams, ClockParams]:
-        common = {"mu": self.mu, "h": self.h, "noise": self.rho}
-        return (ClockParams(omega=self.omega + self.eps, **common),
-                ClockParams(omega=self.omega - self.eps, initial_phase=self.phase2, **common))
+        return (ClockParams(omega=self.omega + self.eps, mu=self.mu, h=self.h, noise=self.rho),
+                ClockParams(omega=self.omega - self.eps, mu=self.mu, h=self.h, noise=self.rho,
+                            initial_phase=self.phase2))
 
     def wall(self) -> WallParams:
         return WallParams.uniform(2, self.alpha)

@@ -8,14 +8,14 @@ import pytest
 from calibrate_helpers import dirty, paper_case
 
 from huygens_ros.lab.calibrate.calibration import calibrate, report
+from huygens_ros.lab.calibrate.twin import Case
 
 CHECKED = ("eps", "alpha", "omega", "rho", "timing_uncertainty")
 
 
-def _truth(case: object) -> dict[str, float]:
-    c = case  # a twin.Case
-    return {"eps": c.eps, "alpha": c.alpha, "omega": c.omega, "rho": c.rho,  # type: ignore[attr-defined]
-            "timing_uncertainty": c.gate}  # type: ignore[attr-defined]
+def _truth(c: Case) -> dict[str, float]:
+    return {"eps": c.eps, "alpha": c.alpha, "omega": c.omega, "rho": c.rho,
+            "timing_uncertainty": c.gate}
 
 
 @pytest.mark.parametrize(("eps", "rho", "periods", "seed"), [

@@ -29,7 +29,9 @@ def test_calibrate_writes_its_results_a_runnable_config_and_figures(
         e = doc["parameters"][name]
         assert e["ci95"][0] <= e["value"] <= e["ci95"][1]
     cfg = config.load(out / "config.yaml", 2)  # the launcher's own reading and checks
-    assert math.isclose(float(cfg["clock_1"]["omega"]) - float(cfg["clock_2"]["omega"]),
+    omega_1, omega_2 = cfg["clock_1"]["omega"], cfg["clock_2"]["omega"]
+    assert isinstance(omega_1, float) and isinstance(omega_2, float)
+    assert math.isclose(omega_1 - omega_2,
                         2 * doc["parameters"]["eps"]["value"], rel_tol=1e-9, abs_tol=1e-15)
     assert cfg["/**"]["noise"] == doc["parameters"]["rho"]["value"]
     assert ("noise_common" in cfg["/**"]) == doc["config_has_noise_common"]
