@@ -59,17 +59,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         data = load(log)
     print(f"record: eps {args.eps:g}, alpha 7e-4, rho {args.rho:g}, 1 ms gate error, "
           f"{data.span + 1} cycles; {args.workers} workers")
+    probe = inference.Problem(data, validate.truth_of(args.eps, args.rho))
+    before = one_record_seconds(probe)
     runner = sweep.PoolRunner(workers=args.workers)
+    cpu0, t0 = _cpu(), time.perf_counter()
     try:
-        cpu0, t0 = _cpu(), time.perf_counter()
         r = calibrate(data, mu=truth.mu, h=truth.h, mapper=runner_mapper(runner))
-        wall, cpu = time.perf_counter() - t0, _cpu() - cpu0
+        wall = time.perf_counter() - t0
     finally:
-        runner.close()
-    from huygens_ros.lab.calibrate.twin import Case
-
-    one = one_record_seconds(inference.Problem(data, Case(
-        omega=r.case.omega, rho=r.case.rho, gate=r.case.gate, phase2=r.case.phase2)))
+        runner.close()  # the workers' CPU counts once they are reaped
+    cpu = _cpu() - cpu0
+    # The machine's other load moves both; the better of a measure before and after.
+    one = min(before, one_record_seconds(probe))
     floor = one * r.fit.simulations / args.workers
     print(f"calibration: {wall:.1f} s wall, {cpu:.1f} s CPU, {r.fit.simulations} twin records, "
           f"{len(r.fit.stages)} grid stages")

@@ -101,6 +101,11 @@ def table(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def table_from_journal(path: Path) -> list[dict[str, Any]]:
+    """The table of what an interrupted validation had finished."""
+    return table([json.loads(line) for line in path.read_text().splitlines() if line])
+
+
 def markdown(summary: list[dict[str, Any]], *, periods: int) -> str:
     lines = [f"Data sets of {periods} periods, 1 ms gate error, 1.5 % missed crossings, "
              "1 % bounces; 95 % intervals.", "",
@@ -114,18 +119,25 @@ def markdown(summary: list[dict[str, Any]], *, periods: int) -> str:
 
 
 def run(args: argparse.Namespace) -> None:
+    # Seed by seed across the cases: a run cut short has every case alike.
     tasks: list[sweep.Task] = [
         (task, (name, eps, rho, args.periods, DATA_SEED_BASE + s))
-        for name, eps in CASES.items() for rho in RHOS for s in range(args.seeds)]
+        for s in range(args.seeds) for name, eps in CASES.items() for rho in RHOS]
     output.check_out(args.out)
+    # Each finished data set is appended here at once (beside --out), so that an
+    # interrupted validation still shows what it measured.
+    partial = args.out.parent / f"{args.out.name}.partial.jsonl"
     runner = sweep.make_runner(args.scheduler, workers=args.workers,
                                timeout=args.connect_timeout)
     progress = sweep.Progress("validate", len(tasks))
     results: dict[int, dict[str, Any]] = {}
     try:
-        for k, row in runner.unordered(tasks):
-            results[k] = row
-            progress(len(results))
+        with partial.open("a") as journal:
+            for k, row in runner.unordered(tasks):
+                results[k] = row
+                journal.write(json.dumps(row) + "\n")
+                journal.flush()
+                progress(len(results))
     finally:
         runner.close()
     rows = [results[k] for k in range(len(tasks))]
@@ -135,5 +147,6 @@ def run(args: argparse.Namespace) -> None:
                                                     "seeds": args.seeds, "table": summary,
                                                     "rows": rows})
         (tmp / "validation.md").write_text(markdown(summary, periods=args.periods))
+    partial.unlink(missing_ok=True)
     print(markdown(summary, periods=args.periods), end="")
     print(json.dumps({"wrote": str(args.out)}))
