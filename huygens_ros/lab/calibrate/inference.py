@@ -92,6 +92,7 @@ class Stage:
     threshold: float  # the 95 % region: d or d_own under it
     period: np.ndarray  # the twin's mean pair period at each point
     omega: float = 0.0  # the omega the stage's records were made with
+    model: Surrogate | None = None  # the statistics' quadratic model over the box
 
     @property
     def fits(self) -> bool:
@@ -232,15 +233,26 @@ def _quadratic_terms(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=-1)
 
 
-def surrogate_best(stage: Stage, sims: np.ndarray, observed: np.ndarray,
-                   metric: Metric) -> tuple[float, float, bool]:
-    """The least d of a quadratic model of each statistic fitted to the stage's means.
+@dataclass
+class Surrogate:
+    """d of a quadratic model of each statistic over a stage's box, on a fine grid
+    reaching half a box beyond it (u, v in [-1.5, 1.5] box half-widths)."""
 
-    Where no grid point fits (noise-free data pin the statistics so tightly that the
-    valley of good fits is far thinner than a cell), the statistics themselves are still
-    smooth in (eps, alpha): their model finds the valley between the grid points, and up
-    to half a box beyond it.  Returns (eps, alpha, whether that lies inside the box).
-    """
+    eps: np.ndarray  # (SURROGATE, SURROGATE)
+    alpha: np.ndarray
+    d: np.ndarray
+    inside: np.ndarray  # within the stage's own box
+
+    def best(self) -> tuple[float, float, bool]:
+        i, j = np.unravel_index(int(np.argmin(self.d)), self.d.shape)
+        return float(self.eps[i, j]), float(self.alpha[i, j]), bool(self.inside[i, j])
+
+
+def surrogate(stage: Stage, sims: np.ndarray, observed: np.ndarray,
+              metric: Metric) -> Surrogate:
+    """Noise-free data pin the statistics so tightly that the valley of good fits is far
+    thinner than a cell; the statistics themselves are still smooth in (eps, alpha), and
+    their model finds the valley between the grid points."""
     ce, he = 0.5 * (stage.eps[-1] + stage.eps[0]), 0.5 * (stage.eps[-1] - stage.eps[0])
     ca, ha = 0.5 * (stage.alpha[-1] + stage.alpha[0]), 0.5 * (stage.alpha[-1] - stage.alpha[0])
     u, v = np.meshgrid((stage.eps - ce) / he, (stage.alpha - ca) / ha, indexing="ij")
@@ -254,11 +266,10 @@ def surrogate_best(stage: Stage, sims: np.ndarray, observed: np.ndarray,
     scale = np.sqrt(np.diag(metric.cov))
     r = (model - observed) / scale
     inv = np.linalg.pinv(metric.cov / np.outer(scale, scale), rcond=1e-10)
-    d = np.einsum("...i,ij,...j->...", r, inv, r)
+    d = np.einsum("...i,ij,...j->...", r, inv, r) / (1.0 + 1.0 / MEAN_SEEDS)
     d[alpha < 0.0] = np.inf
-    i, j = np.unravel_index(int(np.argmin(d)), d.shape)
-    inside = max(abs(fu[i, j]), abs(fv[i, j])) <= 1.0
-    return float(ce + he * fu[i, j]), float(ca + ha * fv[i, j]), inside
+    inside = (np.abs(fu) <= 1.0) & (np.abs(fv) <= 1.0)
+    return Surrogate(ce + he * fu, alpha, np.asarray(d), inside)
 
 
 def _recentred(box: tuple[float, float, float, float], centre: tuple[float, float, bool]
@@ -275,6 +286,7 @@ def _judge(stage: Stage, sims: np.ndarray, metric: Metric, observed: np.ndarray)
     stage.d = distance(sims, observed, metric.cov, records=MEAN_SEEDS)
     stage.d_own = distance(sims, observed, metric.cov, records=MEAN_SEEDS, own_spread=True)
     stage.threshold = metric.threshold
+    stage.model = surrogate(stage, sims, observed, metric)
 
 
 def fit(problem: Problem, *, mapper: Mapper = serial) -> Fit:
@@ -302,11 +314,18 @@ def fit(problem: Problem, *, mapper: Mapper = serial) -> Fit:
             new = _box_of(stage, keep)
         else:
             # No cell fits: zoom on where the statistics' model says the fits are.
-            new = _recentred(box, surrogate_best(stage, sims, problem.observed, metric))
+            assert stage.model is not None
+            new = _recentred(box, stage.model.best())
         shrink = ((new[1] - new[0]) * (new[3] - new[2])) / ((box[1] - box[0]) * (box[3] - box[2]))
         if k >= 2 and shrink > 0.5 and stage.d.min() <= stage.threshold:
             break
         box = new
+    last = stages[-1]
+    if last.model is not None:
+        e, a, inside = last.model.best()
+        if inside and float(last.model.d.min()) < float(last.d.min()):
+            best = (e, a)  # between the grid's points, where the model puts the least d
+            cov_sims = f.at(*best)
     f.refine_omega(cov_sims)
     return Fit(eps=best[0], alpha=best[1], omega=problem.base.omega, stages=stages,
                metric=metric, cov_sims=cov_sims, simulations=f.simulations)

@@ -1,7 +1,9 @@
 """Intervals from the fit's grid: the 95 % region's projections, and omega's range.
 
 eps's and alpha's intervals are the projections of the 95 % region (:mod:`.inference`)
-on each axis, widened by half a grid cell on each side (the grid cannot say more).  Where
+on each axis, widened by half a grid cell on each side (the grid cannot say more), or of
+the region of the statistics' quadratic model inside the box where that reaches further
+(a thin diagonal valley of good fits that the grid's points straddle).  Where
 the region touches the edge of the final grid, the previous, wider stage decides that
 side: an interval is never cut short by the zoom.  omega's interval holds every omega
 that makes the twin's mean period the data's at a point of the region, widened by the
@@ -19,7 +21,35 @@ from huygens_ros.lab.calibrate.inference import Fit, Stage
 from huygens_ros.lab.calibrate.timing import Z95, Estimate
 
 
+def _model_interval(stage: Stage, axis: int) -> tuple[float, float, bool, bool] | None:
+    """The same from the statistics' model inside the box (a valley thinner than a cell)."""
+    m = stage.model
+    if m is None:
+        return None
+    ok = m.inside & (m.d <= stage.threshold)
+    if not ok.any():
+        return None
+    values = (m.eps if axis == 0 else m.alpha)[ok]
+    box = (m.eps if axis == 0 else m.alpha)[m.inside]
+    step = (box.max() - box.min()) / 200.0
+    lo, hi = float(values.min()), float(values.max())
+    return lo, hi, lo <= box.min() + step, hi >= box.max() - step
+
+
 def _interval(stage: Stage, axis: int) -> tuple[float, float, bool, bool]:
+    """(lo, hi, lo at the grid's edge, hi at the grid's edge): the grid's region and the
+    model's, whichever reaches further."""
+    lo, hi, lo_edge, hi_edge = _grid_interval(stage, axis)
+    model = _model_interval(stage, axis)
+    if model is not None:
+        if model[0] < lo:
+            lo, lo_edge = model[0], model[2]
+        if model[1] > hi:
+            hi, hi_edge = model[1], model[3]
+    return lo, hi, lo_edge, hi_edge
+
+
+def _grid_interval(stage: Stage, axis: int) -> tuple[float, float, bool, bool]:
     """(lo, hi, lo at the grid's edge, hi at the grid's edge)."""
     values = stage.eps if axis == 0 else stage.alpha
     inside = np.nonzero(stage.region.any(axis=1 - axis))[0]
