@@ -2,15 +2,17 @@
 
 Order: the gates' error, rho and the common noise from the periods (:mod:`.timing`,
 omega only converts units there, so 2 pi / mean period is enough for it); eps and alpha
-by the synthetic likelihood with omega refined through the kernel (:mod:`.inference`);
-intervals (:mod:`.intervals`).  The result is calibration.json's content.
+by simulated moments with omega refined through the kernel (:mod:`.inference`);
+intervals (:mod:`.intervals`); then the noise moments again, corrected by what the same
+estimator gives on the calibrated twin's records (:func:`.timing.corrected`).
+The result is calibration.json's content.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -18,9 +20,9 @@ import numpy as np
 from huygens_ros import __version__
 from huygens_ros.lab.calibrate import intervals, summaries, timing
 from huygens_ros.lab.calibrate.data import Record
-from huygens_ros.lab.calibrate.inference import Fit, Mapper, Problem, fit, serial
+from huygens_ros.lab.calibrate.inference import SEED_BASE, Fit, Mapper, Problem, fit, serial
 from huygens_ros.lab.calibrate.timing import Estimate
-from huygens_ros.lab.calibrate.twin import Case, start_phase
+from huygens_ros.lab.calibrate.twin import Case, record, start_phase
 
 PINNED = 0.1  # an interval narrower than this fraction of the value "pins" it
 
@@ -57,6 +59,8 @@ def calibrate(data: Record, *, mu: float, h: float, mapper: Mapper = serial) -> 
     problem = Problem(data, base)
     result = fit(problem, mapper=mapper)
     case = problem.base.with_(eps=result.eps, alpha=result.alpha)
+    noise = _through_twin(data, case, noise, mapper)
+    case = case.with_(rho=noise.rho.value, gate=noise.gate.value)
     est = {
         "eps": intervals.profile_interval(result, 0),
         "alpha": intervals.profile_interval(result, 1, low=0.0),
@@ -66,6 +70,23 @@ def calibrate(data: Record, *, mu: float, h: float, mapper: Mapper = serial) -> 
         "noise_common": noise.common,
     }
     return Result(case, est, noise, result, data, time.perf_counter() - start)
+
+
+def correction_task(case: dict[str, float], cycles: list[np.ndarray], periods: int,
+                    seed: int) -> Record:
+    like = Record(times=[c.astype(float) for c in cycles], cycles=cycles, source="data")
+    return summaries.restrict(record(Case(**case), periods, seed=seed), like)
+
+
+def _through_twin(data: Record, case: Case, first: timing.Noise, mapper: Mapper
+                  ) -> timing.Noise:
+    """The noise moments corrected by the calibrated twin (timing.corrected)."""
+    cycles = [np.asarray(c) for c in data.cycles]
+    periods = int(data.cycles[0][-1]) + 2
+    tasks = [(correction_task, (asdict(case), cycles, periods, SEED_BASE + 5000 + k))
+             for k in range(timing.CORRECTION_RECORDS)]
+    twins = mapper(tasks)
+    return timing.corrected(data, case.omega, twins, first)
 
 
 def _data_record(data: Record) -> dict[str, Any]:

@@ -88,12 +88,7 @@ def _sqrt_estimate(var: float, se: float) -> Estimate:
 
 def gate_error(rec: Record) -> Estimate:
     """sigma (s) of the gates' timing error, taken alike for every gate."""
-    series, weights = [], []
-    for k in range(rec.clocks):
-        x = _centred(periods(rec, k))
-        series += [_products(x, x, 2), _products(x, x, 1)]
-        weights += [1.0 / rec.clocks, -1.0 / rec.clocks]
-    return _sqrt_estimate(*_batched(series, weights))
+    return _sqrt_estimate(*_batched(*_gate_series(rec)))
 
 
 def period_variance(rec: Record) -> tuple[float, float]:
@@ -142,3 +137,50 @@ def noise(rec: Record, omega: float) -> Noise:
     rho = _sqrt_estimate(2.0 * (w2 * vt - max(w2 * vc, 0.0)),
                          2.0 * w2 * math.hypot(vt_se, vc_se))
     return Noise(gate=gate_error(rec), rho=rho, common=common)
+
+
+# -- through the twin ---------------------------------------------------------------------------
+CORRECTION_RECORDS = 24
+
+
+def _made_with(n: Noise) -> np.ndarray:
+    """What the twin's records were made with: sigma^2, rho^2, and no common noise (the
+    twin cannot make it; its records give the estimator's reading of none)."""
+    return np.array([n.gate.value**2, n.rho.value**2, 0.0])
+
+
+def _signed_squares(rec: Record, omega: float) -> np.ndarray:
+    """The three variance estimates before clipping at zero (sigma^2, rho^2, c^2)."""
+    w2 = omega * omega
+    g, _ = _batched(*_gate_series(rec))
+    vt, _ = period_variance(rec)
+    vc, _ = common_variance(rec)
+    return np.array([g, 2.0 * (w2 * vt - max(w2 * vc, 0.0)), w2 * vc])
+
+
+def corrected(data: Record, omega: float, twins: list[Record], used: Noise) -> Noise:
+    """The moments corrected by the twin: what the same estimator gives on the twin's
+    records at the calibrated case, against what those records were made with.
+
+    The coupling turns part of each cycle's noise into the next cycle's period (the knock
+    lands at a phase the noise just moved), which the lag combinations above do not
+    cancel: the gate error and rho read off a coupled, noisy pair are biased, by an
+    amount only the model knows.  The twin's records give that bias and the estimator's
+    spread (a parametric bootstrap), and the interval is taken from that spread.
+    """
+    raw = _signed_squares(data, omega)
+    sims = np.array([_signed_squares(t, omega) for t in twins])
+    bias = sims.mean(axis=0) - _made_with(used)
+    spread = sims.std(axis=0, ddof=1)
+    est = raw - bias
+    out = [_sqrt_estimate(float(e), float(s)) for e, s in zip(est, spread, strict=True)]
+    return Noise(gate=out[0], rho=out[1], common=out[2])
+
+
+def _gate_series(rec: Record) -> tuple[list[np.ndarray], list[float]]:
+    series, weights = [], []
+    for k in range(rec.clocks):
+        x = _centred(periods(rec, k))
+        series += [_products(x, x, 2), _products(x, x, 1)]
+        weights += [1.0 / rec.clocks, -1.0 / rec.clocks]
+    return series, weights
