@@ -1,11 +1,11 @@
 # Calibrated by huygens-rig calibrate from examples/calibration_recording.csv
-# eps = 0.0007407 [0.0002222, 0.002296], alpha = 0.002269 [0, 0.002949], rho = 0.09157 (95 % intervals: calibration.json)
+# eps = 0.0007407 [-0.0004933, 0.002296], alpha = 0.002269 [0, 0.002949], rho = 0.0926 (95 % intervals: calibration.json)
 /**:
   ros__parameters:
     mu: 0.00254
     h: 0.032
     alpha: 0.0022685185185185187
-    noise: 0.09157350350389425
+    noise: 0.09259944573899832
     seed: 1
 clock_1:
   ros__parameters:
@@ -18,4 +18,4 @@ clock_2:
 photogate:
   ros__parameters:
     gate: 0.0
-    timing_uncertainty: 0.0022786746487270765
+    timing_uncertainty: 0.0025618115843401863
