@@ -27,6 +27,7 @@ from huygens_ros.lab.calibrate import decay, figures, output, twin
 from huygens_ros.lab.calibrate.calibration import Result, calibrate, report
 from huygens_ros.lab.calibrate.data import load
 from huygens_ros.lab.calibrate.inference import Mapper, Task, serial
+from huygens_ros.lab.calibrate.summaries import restrict
 from huygens_ros.sim.params import PAPER_H, PAPER_MU
 from huygens_ros.studies import sweep
 
@@ -156,10 +157,8 @@ def _header(result: Result) -> Callable[[], str]:
 
 
 def _draw(tmp: Path, result: Result) -> None:
-    sim = twin.record(result.case, int(result.data.cycles[0][-1]) + 2, seed=FIGURE_SEED)
-    from huygens_ros.lab.calibrate.summaries import restrict
-
-    sim = restrict(sim, result.data)
+    sim = restrict(twin.record(result.case, int(result.data.cycles[0][-1]) + 2,
+                               seed=FIGURE_SEED), result.data)
     figures.delay_figure(tmp / "fit_delay.png", result.data, sim)
     figures.periods_figure(tmp / "fit_periods.png", result.data, sim)
 
