@@ -19,7 +19,7 @@ import numpy as np
 
 from huygens_ros import __version__
 from huygens_ros.lab.calibrate import intervals, summaries, timing
-from huygens_ros.lab.calibrate.data import Record
+from huygens_ros.lab.calibrate.data import CalibrationError, Record
 from huygens_ros.lab.calibrate.inference import SEED_BASE, Fit, Mapper, Problem, fit, serial
 from huygens_ros.lab.calibrate.timing import Estimate
 from huygens_ros.lab.calibrate.twin import Case, record, start_phase
@@ -51,6 +51,11 @@ def _say(e: Estimate) -> str:
 
 
 def calibrate(data: Record, *, mu: float, h: float, mapper: Mapper = serial) -> Result:
+    if data.clocks != 2:
+        # The statistics are of one pair's phase difference; a wall of N clocks has N - 1
+        # of them and a coupling matrix, which this fit does not take on.
+        raise CalibrationError(f"{data.source}: holds {data.clocks} clocks; calibrate fits "
+                               "a pair (give the two clocks' crossings)")
     start = time.perf_counter()
     omega0 = 2.0 * math.pi / data.pair_period()
     noise = timing.noise(data, omega0)

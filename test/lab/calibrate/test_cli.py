@@ -112,3 +112,13 @@ def test_tiny_validation_writes_its_table(tmp_path: Path,
         validate.CHECKED)
     assert "| case 2 | 0.093 | eps |" in (out / "validation.md").read_text()
     assert "coverage" in stdout
+
+
+def test_three_clocks_are_refused_in_one_line(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    rows = [f"{1.4 * i + 0.3 * k:.4f},{k + 1}" for i in range(300) for k in range(3)]
+    path = tmp_path / "three.csv"
+    path.write_text("time,clock\n" + "\n".join(rows) + "\n")
+    code, _, err = run_cli(capsys, path, "--out", tmp_path / "cal", "--workers", "1")
+    assert code == 1 and "holds 3 clocks" in err and err.count("\n") == 1
+    assert not (tmp_path / "cal").exists()
