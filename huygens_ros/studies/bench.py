@@ -9,6 +9,7 @@ then the recorded bag played back into the analyzer as fast as possible.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import re
@@ -153,23 +154,19 @@ def paper_config() -> str | None:
     return str(path) if path.is_file() else None
 
 
+# Benchmarks that are programs of their own, by name: their modules in studies/.
+OWN_OPTIONS = {"core": "bench_core", "faults": "soak", "hosts": "bench_hosts",
+               "calibrate": "bench_calibrate"}
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if argv[:1] == ["core"]:
-        # Its options are its own: parsed here, `--periods` would never reach it.
-        from huygens_ros.studies import bench_core
-
-        return bench_core.main(argv[1:])
-    if argv[:1] == ["hosts"]:
-        from huygens_ros.studies import bench_hosts
-
-        return bench_hosts.main(argv[1:])
-    if argv[:1] == ["faults"]:
-        from huygens_ros.studies import soak
-
-        return soak.main(argv[1:])
+    if argv[:1] and argv[0] in OWN_OPTIONS:
+        # Their options are their own: parsed here, `--periods` would never reach them.
+        module = importlib.import_module(f"huygens_ros.studies.{OWN_OPTIONS[argv[0]]}")
+        return int(module.main(argv[1:]))
     ap = argparse.ArgumentParser(prog="huygens-rig bench")
-    ap.add_argument("what", choices=["core", "graph", "faults", "hosts", "_pong"])
+    ap.add_argument("what", choices=["graph", *OWN_OPTIONS, "_pong"])
     ap.add_argument("--periods", type=cli_args.integer(1), default=20000)
     ap.add_argument("--round-trips", type=cli_args.integer(1), default=5000)
     ap.add_argument("--config", default=None,
