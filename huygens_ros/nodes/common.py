@@ -27,7 +27,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from huygens_ros.errors import HuygensError, ParameterError
 from huygens_ros.ros import parameters, rig_config
-from huygens_ros.ros.env import ros_defaults
+from huygens_ros.ros.env import leaves_host, ros_defaults
 from huygens_ros.ros.parameters import Kind, Param, Values
 from huygens_ros.ros.rig_config import Announcement, ConfigCheck, RigConfig
 
@@ -317,17 +317,22 @@ def _take(handle, msg_type: type, limit: int) -> list[bytes]:  # noqa: ANN001
 
 
 STOPPED_FLUSH = 0.5  # s: a stopped run's listeners are stopping too, or already gone
+# s: across a network a last message lost is repaired only by a later heartbeat, and a
+# writer that is gone repairs nothing: the run's other host would wait for it for ever.
+FLUSH, FLUSH_OFF_HOST = 3.0, 15.0
 
 
-def flush_publishers(publishers, seconds: float = 3.0) -> None:  # noqa: ANN001
+def flush_publishers(publishers, seconds: float | None = None) -> None:  # noqa: ANN001
     """Give reliable subscribers the last messages before the writers disappear.
 
     After a stop signal the wait is short: a live reader acks within milliseconds, and a
     reader that is gone would hold the node past its launcher's ~2 s (the writer waits for
-    it until discovery drops it).
+    it until discovery drops it).  By default longer when DDS may leave the host.
     """
     from rclpy.duration import Duration
 
+    if seconds is None:
+        seconds = FLUSH_OFF_HOST if leaves_host(os.environ) else FLUSH
     if _stop.is_set():
         seconds = min(seconds, STOPPED_FLUSH)
     deadline = time.monotonic() + seconds

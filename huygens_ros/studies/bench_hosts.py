@@ -265,8 +265,17 @@ photogate:
   ros__parameters: {timing_uncertainty: 1.0e-3}
 """
 
-# Fast DDS's own reliability timing: an empty profile (the variable set, nothing in it).
-DEFAULTS = ""
+# Fast DDS's own reliability timing: a profile file that sets nothing.
+EMPTY_PROFILE = ('<?xml version="1.0" encoding="UTF-8"?>\n'
+                 '<dds xmlns="http://www.eprosima.com"><profiles/></dds>\n')
+DEFAULTS = str(Path(tempfile.gettempdir()) / "huygens_ros-fastdds-defaults.xml")
+
+
+def _defaults() -> str:
+    path = Path(DEFAULTS)
+    if not path.is_file() or path.read_text() != EMPTY_PROFILE:
+        path.write_text(EMPTY_PROFILE)
+    return DEFAULTS
 
 
 def _row(label: str, r: Result, want: dict[str, list[int]], floor: float | None) -> str:
@@ -326,7 +335,7 @@ def _measure(args: argparse.Namespace, config: Path, tmp: Path) -> list[str]:
 
     want = core_impacts(config, args.periods)
     base = ["--config", str(config), "--periods", str(args.periods)]
-    plain_env = {"FASTDDS_DEFAULT_PROFILES_FILE": DEFAULTS}
+    plain_env = {"FASTDDS_DEFAULT_PROFILES_FILE": _defaults()}
     with two_hosts() as hosts:
         lossless = run_two_hosts(hosts, base, domain=args.domain_id, out=out())
         floor = lossless.seconds
@@ -395,7 +404,7 @@ def _levers(args: argparse.Namespace, config: Path, tmp: Path) -> None:
     for k, (label, heartbeat, response, lease) in enumerate(LEVERS):
         out = tmp / f"lever{k}"
         out.mkdir()
-        profile = DEFAULTS if heartbeat is None else str(profile_variant(
+        profile = _defaults() if heartbeat is None else str(profile_variant(
             tmp / f"lever{k}.xml", heartbeat=heartbeat, response=response or 0.0))
         lease_cfg = tmp / f"lever{k}.yaml"
         lease_cfg.write_text(config.read_text().replace(
