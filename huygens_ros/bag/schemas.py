@@ -24,7 +24,7 @@ from huygens_ros.errors import BagError
 
 # The graph only uses standard messages; anything else in a bag means it is not ours, and a
 # reader could not deserialize it without the package anyway.
-KNOWN_PACKAGES = ("std_msgs", "rosgraph_msgs")
+KNOWN_PACKAGES = ("std_msgs", "rosgraph_msgs", "visualization_msgs")
 
 SEPARATOR = "=" * 80 + "\n"
 SCHEMA_ENCODING = "ros2msg"
@@ -108,7 +108,8 @@ def check_known(msgtype: str, *, topic: str | None = None) -> str:
     where = f" on topic {topic!r}" if topic else ""
     if not is_known(msgtype):
         msg = (
-            f"unknown message type {msgtype!r}{where}: only std_msgs and rosgraph_msgs "
+            f"unknown message type {msgtype!r}{where}: only std_msgs, rosgraph_msgs and "
+            "visualization_msgs "
             "types are supported"
         )
         raise BagError(msg)

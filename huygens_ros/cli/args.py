@@ -39,3 +39,21 @@ def number(minimum: float | None = None, note: str = "") -> Callable[[str], floa
         return value
 
     return parse
+
+
+DEFAULT_LIVE_PORT = 8765  # foxglove_bridge's
+
+
+def add_view_options(p: argparse.ArgumentParser, *, scene: bool) -> None:
+    """--live (and for a run --scene): what a person watches the graph with."""
+    if scene:
+        p.add_argument("--scene", nargs="?", type=number(0.0), const=20.0, default=None,
+                       metavar="FPS", help="draw the rig (a scene node publishing "
+                       "visualization_msgs/MarkerArray on /scene/markers, recorded with the "
+                       "rest): FPS frames per simulated second (20)")
+    p.add_argument("--live", nargs="?", type=integer(0, 65535), const=DEFAULT_LIVE_PORT,
+                   default=None, metavar="PORT", help="serve the graph to Foxglove or "
+                   f"Lichtblick over the Foxglove WebSocket protocol on PORT "
+                   f"({DEFAULT_LIVE_PORT})")
+    p.add_argument("--live-address", default="127.0.0.1", metavar="ADDRESS",
+                   help="address the live view binds (default 127.0.0.1: this machine only)")

@@ -86,6 +86,7 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--record", type=Path, help="record an MCAP bag into this new directory")
     run.add_argument("--seed", type=_count, default=None, help="override every seed")
     run.add_argument("--summary", type=Path, help="also write the analyzer's summary here")
+    cli_args.add_view_options(run, scene=True)
     _common(run)
     play = sub.add_parser("play", help="play a bag back (like `ros2 bag play`)")
     play.add_argument("bag", type=Path)
@@ -95,6 +96,7 @@ def parser() -> argparse.ArgumentParser:
     play.add_argument("--topics", nargs="+", default=None, help="only these topics")
     play.add_argument("--loop", action="store_true")
     play.add_argument("--summary", type=Path)
+    cli_args.add_view_options(play, scene=False)
     _common(play)
     for name, (_module, help_) in DELEGATED.items():
         s = sub.add_parser(name, help=help_, add_help=False)
@@ -142,6 +144,9 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict[s
         "config_file": str(args.config) if args.config else None,
         "predictions": predictions(cores[names[0]], cores[names[1]], clocks[names[0]]),
     }
+    if getattr(args, "scene", None) is not None:
+        nodes["scene"] = _scene_params(args, nodes[names[0]])
+        run_info["scene"] = {"fps": nodes["scene"]["fps"]}
     nodes["analyzer"] = {
         **analyzer, "clocks": args.clocks, "record": str(args.record or ""),
         "summary_file": str(args.summary or ""), "with_photogate": True,
@@ -149,6 +154,43 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict[s
         "predictions": json.dumps(run_info["predictions"]),
     }
     return nodes, run_info
+
+
+def _scene_params(args: argparse.Namespace, clock_1: dict[str, object]) -> dict[str, object]:
+    """The scene draws the wall as clock_1 has it (positions, speed of the knocks)."""
+    values = {"clocks": args.clocks, "fps": float(args.scene), "rate": args.rate,
+              "positions": clock_1.get("positions", [0.0]),
+              "sound_speed": float(clock_1.get("sound_speed", 6420.0))}  # type: ignore[arg-type]
+    with _culprit("scene"):
+        parameters.check(parameters.SCENE, values)
+    return values
+
+
+def _live(args: argparse.Namespace, nodes: dict[str, dict[str, object]], order: list[str],
+          exes: dict[str, str]) -> tuple[str, ...]:
+    """--live: the live view's node, started first so it sees every topic appear; it
+    serves until the run is over (the nodes that serve so)."""
+    if args.live is None:
+        return ()
+    _check_listen(args.live_address, args.live)
+    nodes["live"] = {"port": args.live, "address": args.live_address}
+    with _culprit("live"):
+        parameters.check(parameters.LIVE, nodes["live"])
+    order.insert(0, "live")
+    exes["live"] = "live"
+    return ("live",)
+
+
+def _check_listen(address: str, port: int) -> None:
+    """Refuse before the run a port the live view could not listen on."""
+    import socket
+
+    try:
+        with socket.create_server((address, port)):
+            pass
+    except (OSError, OverflowError) as e:
+        raise UsageError(f"--live {port} --live-address {address}: cannot listen there: "
+                         f"{getattr(e, 'strerror', None) or e}") from None
 
 
 @contextlib.contextmanager
@@ -224,6 +266,7 @@ class Roles:
     watch: str
     upstream: dict[str, tuple[str, ...]] = field(default_factory=dict)
     finite: bool = True
+    serving: tuple[str, ...] = ()  # nodes that serve until told: stopped once watch ends
 
 
 def _say(text: str) -> None:
@@ -268,6 +311,7 @@ def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: li
                 if not got:
                     code, why = _supervise(procs, roles, lambda: bool(got))
                 if not got and not why:
+                    _stop_serving(procs, roles.serving)
                     # The others finish on their own after the run.
                     procs.wait_all(timeout=10.0, stop=lambda: bool(got))
             finally:
@@ -286,6 +330,15 @@ def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: li
         _say(f"{WHY.get(got[0], 'stopped')}; every node stopped")
         return 1 if failed else 128 + got[0]
     return 1 if failed else code
+
+
+def _stop_serving(procs: Processes, names: tuple[str, ...]) -> None:
+    """Ctrl-C to the nodes that would serve for ever (a live view), as to a whole run."""
+    for n in procs.nodes:
+        if n.name in names and n.proc.poll() is None:
+            n.interrupted = True
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(n.proc.pid, signal.SIGINT)
 
 
 def _supervise(procs: Processes, roles: Roles, stopped: Callable[[], bool]) -> tuple[int, str]:
@@ -353,9 +406,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     # The clocks end together (lockstep), the photogate once it has seen them end.
     upstream = {n: tuple(m for m in names if m != n) for n in names}
     upstream["photogate"] = tuple(names)
-    roles = Roles("analyzer", upstream, finite=args.periods > 0)
-    return launch(nodes, domain=args.domain_id, order=["analyzer", "photogate", *names],
-                  exes=exes, roles=roles)
+    order = ["analyzer", "photogate", *names]
+    if "scene" in nodes:
+        # Before the clocks: it hears their motion from the start; it ends after them.
+        order.insert(1, "scene")
+        exes["scene"] = "scene"
+        upstream["scene"] = tuple(names)
+    serving = _live(args, nodes, order, exes)
+    roles = Roles("analyzer", upstream, finite=args.periods > 0, serving=serving)
+    return launch(nodes, domain=args.domain_id, order=order, exes=exes, roles=roles)
 
 
 # -- play -----------------------------------------------------------------------------------
@@ -398,8 +457,9 @@ def cmd_play(args: argparse.Namespace) -> int:
         # The player needs throughput, not latency: asynchronous sends (docs/SPEED.md)
         # unless the user chose a mode.
         env["player"] = {"RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS"}
-    roles = (Roles("analyzer", {"player": ()}) if args.analyze
-             else Roles("player", finite=not args.loop))
+    serving = _live(args, nodes, order, exes)
+    roles = (Roles("analyzer", {"player": ()}, serving=serving) if args.analyze
+             else Roles("player", finite=not args.loop, serving=serving))
     return launch(nodes, domain=args.domain_id, order=order, exes=exes, roles=roles, env=env)
 
 

@@ -50,8 +50,11 @@ from huygens_ros.ros.gate_status import GateStatus
 from huygens_ros.ros.peers import Verdict
 from huygens_ros.ros.progress import Acks, ClockProgress, Every, missing, progress_line, shortfall
 from huygens_ros.sim.lockstep import ClockState
+from huygens_ros.view import markers, scene
 
 NOT_EXACT = 4  # exit code: the run ended, but it is not the exact model's (see "reason")
+# s: how long a finished run waits for the scene's last frames before closing the bag.
+SCENE_GRACE = 10.0
 
 if TYPE_CHECKING:
     from huygens_ros.bag.writer import BagWriter
@@ -136,6 +139,10 @@ class AnalyzerNode(Node):
             self.taps.add(Float64MultiArray, topics.motion(name), self._motion_cb(k), data)
         if self.playback:
             self.taps.add(String, topics.EVENTS, self.on_event, data)
+        if self.scene_step:
+            from visualization_msgs.msg import MarkerArray
+
+            self.taps.add(MarkerArray, topics.SCENE, self.on_scene, data)
         # The gate's progress releases crossings, so a stop that came before it (a status
         # already here) must be in the sequencer first.
         self.taps.add(Int64MultiArray, topics.PHOTOGATE_STATUS, self.on_gate, status, last=True)
@@ -146,6 +153,13 @@ class AnalyzerNode(Node):
         self.counts: dict[str, int] = {}  # messages by topic, recorded or not
         self.latest_ns = 0  # the latest log time of anything received
         self.types = topics.graph_topics(self.names)
+        # A run with a scene node records its frames too (run_info says how dense they are).
+        drawn = json.loads(self.run_info).get("scene")
+        self.scene_step = scene.step_ns(float(drawn["fps"])) if isinstance(drawn, dict) else 0
+        self.scene_last = -1  # ns: the latest frame received
+        self.scene_wait: float | None = None
+        if self.scene_step:
+            self.types[topics.SCENE] = topics.MARKER_ARRAY
         self.deterministic = topics.deterministic_topics(self.names)
         if self.record:
             self._open_bag(lease)
@@ -326,6 +340,28 @@ class AnalyzerNode(Node):
             self.untrusted.append(why)
             self.get_logger().error(f"{why}: this run is not exact")
 
+    def on_scene(self, raw: bytes) -> None:
+        stamp = markers.array_stamp(raw)
+        if stamp is not None:
+            self.scene_last = max(self.scene_last, stamp)
+            self._write(topics.SCENE, stamp, raw)
+
+    def scene_drawn(self) -> bool:
+        """Live: the scene's frames up to the run's end are in (or it took too long)."""
+        if not self.scene_step or self.expect:
+            return True
+        last = scene.last_frame(self.clocks.end, self.scene_step) * self.scene_step
+        if self.scene_last >= last:
+            return True
+        now = time.monotonic()
+        self.scene_wait = self.scene_wait or now
+        if now - self.scene_wait < SCENE_GRACE:
+            return False
+        self.get_logger().warning(f"the scene's frames after t = {self.scene_last / 1e9:.3f} s "
+                                  "did not come: the bag ends its picture there")
+        self.scene_step = 0
+        return True
+
     def _motion_cb(self, k: int):  # noqa: ANN202
         def cb(raw: bytes) -> None:
             self._heard(k, "its motion arrived after the loss")
@@ -383,8 +419,8 @@ class AnalyzerNode(Node):
         if self.with_photogate:
             gate = self.gate
             done = gate is not None and gate.done and self.crossings >= gate.crossings
-            return done and self.order.pending == 0
-        return True
+            return done and self.order.pending == 0 and self.scene_drawn()
+        return self.scene_drawn()
 
     def finish(self, *, complete: bool = True) -> dict:
         """The summary: published, printed, written (atomically) where asked."""

@@ -1,6 +1,6 @@
 """Every node's parameters, once: name, type, default, valid range, unit, meaning.
 
-One table per node (CLOCK, PHOTOGATE, ANALYZER, PLAYER), as generate_parameter_library
+One table per node (CLOCK, PHOTOGATE, ANALYZER, PLAYER, SCENE, LIVE), as generate_parameter_library
 keeps one YAML file per C++ node.  The same table drives the node's declaration (with a
 ParameterDescriptor: description, range, read-only; see nodes/common.py), the checks of
 the launcher's parameter files (config.py), the nodes' own validation (check) and the
@@ -260,8 +260,43 @@ PLAYER: tuple[Param, ...] = (
     USE_SIM_TIME,
 )
 
+SCENE: tuple[Param, ...] = (
+    CLOCKS,
+    Param("fps", "double", 20.0, "frames per simulated second", unit="1/s",
+          range=Range(0.0, 1000.0, lo_open=True)),
+    Param("rate", "double", 0.0, "frames go out at this pace of simulated time (the run's "
+          "--rate)", range=NON_NEGATIVE, note="0 = as soon as drawn", launcher=True),
+    Param("lag", "double", 12.0, "at a rate > 0 the picture trails the clocks by this much, "
+          "so it moves evenly although motion comes every motion_every kicks", unit="s",
+          range=NON_NEGATIVE),
+    Param("flash", "double", 0.15, "how long a kick (at the bob) or a knock (at the pivot) "
+          "stays marked", unit="s", range=POSITIVE),
+    Param("rod_length", "double", 0.487, "pivot to bob (the paper's omega: g/omega^2)",
+          unit="m", range=POSITIVE),
+    Param("spacing", "double", 0.3, "between pendulums on the wall when the clocks' "
+          "positions are unset", unit="m", range=POSITIVE),
+    Param("positions", "double_array", (0.0,), "the clocks' positions on the wall",
+          unit="m", note="[0.0] = unset", launcher=True),
+    Param("sound_speed", "double", SOUND_SPEED_ALUMINIUM, "the clocks' speed of the knocks "
+          "along the wall", unit="m/s", range=POSITIVE, launcher=True),
+    STARTUP_TIMEOUT,
+    USE_SIM_TIME,
+)
+
+LIVE: tuple[Param, ...] = (
+    Param("port", "integer", 8765, "TCP port of the Foxglove WebSocket server",
+          range=Range(0, 65535), note="0 = any free port", launcher=True),
+    Param("address", "string", "127.0.0.1", "address the server binds (loopback unless "
+          "asked otherwise)", launcher=True, check=lambda v: isinstance(v, str) and bool(v),
+          valid="an IP address or host name"),
+    Param("scan", "double", 0.5, "between looks at the graph for new topics", unit="s",
+          range=POSITIVE),
+    USE_SIM_TIME,
+)
+
 TABLES: dict[str, tuple[Param, ...]] = {
-    "clock": CLOCK, "photogate": PHOTOGATE, "analyzer": ANALYZER, "player": PLAYER}
+    "clock": CLOCK, "photogate": PHOTOGATE, "analyzer": ANALYZER, "player": PLAYER,
+    "scene": SCENE, "live": LIVE}
 
 
 def by_name(table: Sequence[Param]) -> dict[str, Param]:
@@ -410,7 +445,8 @@ def markdown_table(table: Sequence[Param]) -> str:
 
 
 TITLES = {"clock": "Clock (`clock_N`)", "photogate": "Photogate (`photogate`)",
-          "analyzer": "Analyzer (`analyzer`)", "player": "Player (`player`)"}
+          "analyzer": "Analyzer (`analyzer`)", "player": "Player (`player`)",
+          "scene": "Scene (`scene`)", "live": "Live view (`live`)"}
 
 
 def markdown() -> str:

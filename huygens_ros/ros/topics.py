@@ -19,6 +19,9 @@ ACK = "/analyzer/ack"
 # What the rig decided about its processes (a clock lost, or back after its loss), one
 # JSON object per message.  Recorded, and outside /analyzer/, so a replay hears it too.
 EVENTS = "/rig/events"
+# The rig as a picture (visualization_msgs/MarkerArray), by the scene node; recorded when
+# a run has one.
+SCENE = "/scene/markers"
 
 # Deep enough for the analyzer's flow-control lead (about 70 periods in flight per
 # clock); reliable so that nothing the clocks publish is ever dropped.
@@ -62,6 +65,7 @@ INT64_ARRAY = "std_msgs/msg/Int64MultiArray"
 BOOL = "std_msgs/msg/Bool"
 STRING = "std_msgs/msg/String"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 
 
 def graph_topics(clocks: list[str]) -> dict[str, str]:

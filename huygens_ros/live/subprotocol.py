@@ -1,0 +1,122 @@
+"""One port for every Foxglove viewer: a front that accepts both names of the protocol.
+
+The foxglove-sdk server speaks the Foxglove WebSocket protocol under the subprotocol name
+`foxglove.sdk.v1` and answers HTTP 400 to `foxglove.websocket.v1`, the name Foxglove Studio
+up to 1.x (and older Lichtblick) asks for; the frames are the same.  This front takes the
+viewer's connection, and when it offers only the old name, hands the handshake to the
+server under the new one and the server's answer back under the old one (the accept key
+does not depend on the name).  After the handshake it only copies bytes both ways.
+Everything else is the server's own: a client that offers `foxglove.sdk.v1` passes
+through untouched.
+"""
+
+from __future__ import annotations
+
+import re
+import socket
+import threading
+from collections.abc import Callable
+
+SDK_NAME = "foxglove.sdk.v1"
+OLD_NAME = "foxglove.websocket.v1"
+MAX_HEADER = 64 * 1024  # bytes: a handshake longer than this is no viewer's
+_PROTOCOL = re.compile(rb"^(sec-websocket-protocol:)([^\r\n]*)(?=\r?\n)",
+                       re.IGNORECASE | re.MULTILINE)
+
+
+def _split(raw: bytes) -> tuple[bytes, bytes] | None:
+    end = raw.find(b"\r\n\r\n")
+    return None if end < 0 else (raw[:end + 4], raw[end + 4:])
+
+
+def rewrite_request(head: bytes) -> tuple[bytes, bool]:
+    """The viewer's handshake as the server must see it, and whether it was renamed."""
+    match = _PROTOCOL.search(head)
+    if match is None:
+        return head, False
+    offered = [p.strip() for p in match.group(2).decode("latin-1").split(",")]
+    if SDK_NAME in offered or OLD_NAME not in offered:
+        return head, False
+    names = ", ".join(SDK_NAME if p == OLD_NAME else p for p in offered)
+    return head[:match.start(2)] + b" " + names.encode() + head[match.end(2):], True
+
+
+def rewrite_response(head: bytes) -> bytes:
+    """The server's answer under the name the viewer asked for."""
+    return head.replace(SDK_NAME.encode(), OLD_NAME.encode())
+
+
+class SubprotocolFront:
+    """Listens on (host, port) and relays each connection to 127.0.0.1:`upstream`."""
+
+    def __init__(self, host: str, port: int, upstream: int,
+                 on_error: Callable[[str], None] = lambda _text: None) -> None:
+        self.upstream = upstream
+        self.on_error = on_error
+        self.sock = socket.create_server((host, port), reuse_port=False)
+        self.port: int = self.sock.getsockname()[1]
+        self._closed = threading.Event()
+        self._thread = threading.Thread(target=self._accept, name="foxglove-front", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        self._closed.set()
+        try:
+            self.sock.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
+        self.sock.close()
+
+    def _accept(self) -> None:
+        while not self._closed.is_set():
+            try:
+                client, _ = self.sock.accept()
+            except OSError:
+                return
+            threading.Thread(target=self._serve, args=(client,), daemon=True).start()
+
+    def _serve(self, client: socket.socket) -> None:
+        try:
+            with client, socket.create_connection(("127.0.0.1", self.upstream)) as server:
+                for s in (client, server):
+                    s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                head, rest = self._head(client)
+                head, renamed = rewrite_request(head)
+                server.sendall(head + rest)
+                if renamed:
+                    answer, rest = self._head(server)
+                    client.sendall(rewrite_response(answer) + rest)
+                up = threading.Thread(target=_pump, args=(client, server), daemon=True)
+                up.start()
+                _pump(server, client)
+                up.join()
+        except (OSError, ValueError) as e:
+            if not self._closed.is_set():
+                self.on_error(f"viewer connection: {e}")
+
+    @staticmethod
+    def _head(sock: socket.socket) -> tuple[bytes, bytes]:
+        raw = b""
+        while (parts := _split(raw)) is None:
+            data = sock.recv(4096)
+            if not data:
+                raise ValueError("closed during the handshake")
+            raw += data
+            if len(raw) > MAX_HEADER:
+                raise ValueError("handshake too long")
+        return parts
+
+
+def _pump(src: socket.socket, dst: socket.socket) -> None:
+    """Copy until either side closes, then close the other way too."""
+    try:
+        while data := src.recv(65536):
+            dst.sendall(data)
+    except OSError:
+        pass
+    finally:
+        for s in (dst, src):
+            try:
+                s.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass

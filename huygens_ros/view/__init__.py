@@ -1,0 +1,1 @@
+"""What a person sees of the rig: the scene's geometry and its marker messages (pure)."""
