@@ -70,7 +70,7 @@ DELEGATED: dict[str, tuple[str, str]] = {
                "file was damaged"),
     "lockmap": ("huygens_ros.studies.lockmap", "sweep alpha and eps: where do the clocks lock?"),
     "bench": ("huygens_ros.studies.bench",
-              "benchmarks: `bench core`, `bench graph`, `bench faults`"),
+              "benchmarks: `bench core`, `bench graph`, `bench live`, `bench faults`"),
 }
 
 
@@ -243,6 +243,8 @@ def predictions(c1: ClockParams, c2: ClockParams, values: dict[str, object]) -> 
     return out
 
 
+# Niceness by executable (others 5): the viewers' nodes never slow the exact run.
+NICE = {"clock": 0, "scene": 10, "live": 10}
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 WHY: dict[int, str] = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated (SIGTERM)",
        signal.SIGHUP: "hangup (the terminal closed)"}
@@ -304,9 +306,9 @@ def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: li
                     if got:
                         break
                     # Clocks wait on each other every kick; the consumers only need
-                    # throughput (flow control bounds their lag), so they yield the cores.
-                    procs.start(exes[name], name, params,
-                                nice=0 if exes[name] == "clock" else 5,
+                    # throughput (flow control bounds their lag), so they yield the cores;
+                    # what only shows the run to a person yields to everything.
+                    procs.start(exes[name], name, params, nice=NICE.get(exes[name], 5),
                                 env=(env or {}).get(name))
                 if not got:
                     code, why = _supervise(procs, roles, lambda: bool(got))

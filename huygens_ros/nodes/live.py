@@ -4,9 +4,10 @@ foxglove_bridge serves a ROS 2 system.
 Every topic is advertised as it appears, with its ros2msg schema (the .msg text rosbag2
 records) and its CDR bytes exactly as on the wire.  A topic is subscribed only while a
 viewer subscribes to it, so an unwatched live view costs the run nothing but discovery.
-Log times are simulated time (the latest /clock), as foxglove_bridge gives with
-use_sim_time, so live plots line up with the bags'.  The server is foxglove-sdk's, behind
-a front that also accepts the protocol's older name (huygens_ros/live/subprotocol.py).
+Log times are the time of receipt, as foxglove_bridge gives them: the wall's, or with
+use_sim_time the latest /clock (simulated time, as in the bags).  The server is
+foxglove-sdk's, behind a front that also accepts the protocol's older name
+(huygens_ros/live/subprotocol.py).
 """
 
 from __future__ import annotations
@@ -36,14 +37,17 @@ class LiveNode(Node):
 
         values = declare_parameters(self, parameters.LIVE)
         self.scan = values.number("scan")
+        self.sim_time = values.flag("use_sim_time")
         self.requests: queue.SimpleQueue[tuple[str, str]] = queue.SimpleQueue()
         self.server = foxglove.start_server(
-            name="huygens_ros", host="127.0.0.1", port=0, capabilities=[Capability.Time],
-            server_listener=_Listener(self.requests), supported_encodings=["cdr"])
+            name="huygens_ros", host="127.0.0.1", port=0,
+            capabilities=[Capability.Time] if self.sim_time else [],
+            server_listener=_Listener(self.requests),  # type: ignore[arg-type]
+            supported_encodings=["cdr"])
         address, port = values.text("address"), values.integer("port")
         try:
             self.front = SubprotocolFront(address, port, self.server.port,
-                                          on_error=self.get_logger().debug)
+                                          on_error=self._debug)
         except OSError as e:
             self.server.stop()
             raise HuygensError(f"--live: cannot listen on {address}:{port}: "
@@ -56,6 +60,9 @@ class LiveNode(Node):
         self.clock_ns = -1
         self.next_scan = 0.0
         self.next_time = 0.0
+
+    def _debug(self, text: str) -> None:
+        self.get_logger().debug(text)
 
     # -- discovery ------------------------------------------------------------------------
     def discover(self) -> None:
@@ -85,7 +92,7 @@ class LiveNode(Node):
         self.channels[topic] = foxglove.Channel(
             topic, schema=schema, message_encoding=schemas.MESSAGE_ENCODING)
         self.types[topic] = msgtype
-        if topic == topics.CLOCK:
+        if topic == topics.CLOCK and self.sim_time:
             self._subscribe(topic)  # the viewers' time, watched or not
 
     def _unadvertise(self, topic: str) -> None:
@@ -105,7 +112,7 @@ class LiveNode(Node):
                 continue
             before = self.watched.get(topic, 0)
             self.watched[topic] = max(0, before + (1 if what == "subscribe" else -1))
-            if topic == topics.CLOCK:
+            if topic == topics.CLOCK and self.sim_time:
                 continue
             if before == 0 and self.watched[topic] > 0:
                 self._subscribe(topic)
@@ -158,10 +165,12 @@ class LiveNode(Node):
         return cb
 
     def now_ns(self) -> int:
-        """Simulated time if the graph has a /clock, else the wall's."""
-        return self.clock_ns if self.clock_ns >= 0 else time.time_ns()
+        """Simulated time with use_sim_time (once /clock has said), else the wall's."""
+        return self.clock_ns if self.sim_time and self.clock_ns >= 0 else time.time_ns()
 
     def broadcast_time(self) -> None:
+        if not self.sim_time:
+            return
         now = time.monotonic()
         if now >= self.next_time:
             self.next_time = now + TIME_EVERY

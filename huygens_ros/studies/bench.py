@@ -1,4 +1,4 @@
-"""`huygens-rig bench core|graph`: how fast, measured, never asserted in a test.
+"""`huygens-rig bench core|graph|live`: how fast, measured, never asserted in a test.
 
 graph: the full rig (2 clocks, photogate, analyzer) for N periods, timed from the clocks'
 start to the analyzer's summary, beside the floor: the bare round trip of two rclpy
@@ -160,6 +160,10 @@ def main(argv: list[str] | None = None) -> int:
         from huygens_ros.studies import bench_core
 
         return bench_core.main(argv[1:])
+    if argv[:1] == ["live"]:
+        from huygens_ros.studies import bench_live
+
+        return bench_live.main(argv[1:])
     if argv[:1] == ["faults"]:
         from huygens_ros.studies import soak
 

@@ -3,8 +3,9 @@ kicks and the knocks it receives, frame by frame in simulated time (pure).
 
 A frame at time t is drawn once every clock's exact motion covers t (or the clock is
 done), so every frame is a function of the run alone: the same seed draws the same
-frames, live or from a bag.  Coordinates (m): x along the wall, z up; pendulum i hangs
-from (x_i, 0, 0) and its bob is at (x_i + L sin q, 0, -L cos q), q its angle.
+frames, live or from a bag.  Coordinates (m) in the plane of the swing, as the viewers'
+top-down view shows it: x along the wall, y up; pendulum i hangs from (x_i, 0, 0) and its
+bob is at (x_i + L sin q, -L cos q, 0), q its angle.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ KICK_COLOR: Color = (1.0, 0.85, 0.0, 0.55)
 KNOCK_COLOR: Color = (0.85, 0.0, 0.55, 0.9)
 BOB = 0.06  # m: bob diameter
 ROD = 0.008  # m: rod width
+WALL = 0.04  # m: the beam the pendulums hang from
 
 
 def clock_color(k: int) -> Color:
@@ -60,7 +62,7 @@ class Geometry:
         return (self.xs[k], 0.0, 0.0)
 
     def bob(self, k: int, q: float) -> Point:
-        return (self.xs[k] + self.rod * math.sin(q), 0.0, -self.rod * math.cos(q))
+        return (self.xs[k] + self.rod * math.sin(q), -self.rod * math.cos(q), 0.0)
 
 
 def step_ns(fps: float) -> int:
@@ -110,8 +112,8 @@ class Scene:
         self._reach = flash + max((d for row in geometry.delays for d in row), default=0.0)
         span = max(geometry.xs) - min(geometry.xs)
         self._wall = Marker("wall", 0, markers.CUBE,
-                            position=((max(geometry.xs) + min(geometry.xs)) / 2, 0.03, 0.0),
-                            scale=(span + 4 * BOB, 0.02, 0.04), color=WALL_COLOR)
+                            position=((max(geometry.xs) + min(geometry.xs)) / 2, WALL / 2, 0.0),
+                            scale=(span + 4 * BOB, WALL, 0.02), color=WALL_COLOR)
 
     def add_arcs(self, k: int, arcs: Sequence[Arc]) -> None:
         self.clocks[k].add_arcs(arcs)

@@ -45,6 +45,7 @@ class MemoryLayoutStorage {
 }
 
 async function start() {
+  await window.initI18n();
   const names = await (await fetch("/layouts/")).json();
   const layouts = [];
   for (const name of names) {
