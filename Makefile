@@ -47,6 +47,11 @@ bags: install
 	  $(BIN)/huygens-rig run --config $$cfg --periods 2000 --record bags/$$name > /dev/null || exit 1; \
 	  printf '{"args": ["run", "--config", "%s", "--periods", "2000"]}\n' $$cfg > bags/$$name/made_with.json; \
 	  du -sh bags/$$name; done
+	rm -rf bags/scene_fig4
+	$(BIN)/huygens-rig run --config config/paper_fig4_eps1.5e-4.yaml --periods 300 --scene \
+		--record bags/scene_fig4 > /dev/null
+	printf '{"args": ["run", "--config", "config/paper_fig4_eps1.5e-4.yaml", "--periods", "300", "--scene"]}\n' \
+		> bags/scene_fig4/made_with.json
 
 # The fault soak of the trust issue: short runs, each hit by one random fault (~5 min).
 soak: install

@@ -26,6 +26,9 @@ from huygens_ros.bag.reader import open_bag
 from huygens_ros.sim.motion import state_on, unflatten
 from huygens_ros.view import scene
 
+# CI installs what they need (.ci/run): there a missing piece is a failure, not a skip.
+if viewer.missing() and os.environ.get("CI") == "true":
+    raise RuntimeError(f"CI must run the browser tests: {viewer.missing()}")
 pytestmark = pytest.mark.skipif(bool(viewer.missing()),
                                 reason=f"no browser test here: {viewer.missing()}")
 
