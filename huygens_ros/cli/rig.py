@@ -147,6 +147,8 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict[s
     if getattr(args, "scene", None) is not None:
         nodes["scene"] = _scene_params(args, nodes[names[0]])
         run_info["scene"] = {"fps": nodes["scene"]["fps"]}
+        for n in names:
+            nodes[n]["with_scene"] = True
     nodes["analyzer"] = {
         **analyzer, "clocks": args.clocks, "record": str(args.record or ""),
         "summary_file": str(args.summary or ""), "with_photogate": True,

@@ -192,6 +192,15 @@ class AnalyzerNode(Node):
             pub = self.create_publisher(Float64, topic, qos)
         self.pubs[topic] = pub
 
+    def _publish_raw(self, topic: str, raw: bytes, t_ns: int) -> None:
+        """As _publish, from the CDR bytes: the per-period outputs, three a period, cost a
+        watched analyzer a sixth of its time as messages (a live view watches them)."""
+        if self.listeners.get(topic, 1):
+            self.pubs[topic].handle.publish_raw(raw)
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        if self.bag is not None and not self.bag.closed:
+            self.bag.write(topic, t_ns, raw)
+
     def _publish(self, topic: str, msg: object, t_ns: int) -> None:
         if self.listeners.get(topic, 1):
             self.pubs[topic].publish(msg)
@@ -252,7 +261,7 @@ class AnalyzerNode(Node):
             if self.bag is None and not self.listeners.get(topic, 1):
                 self.counts[topic] = self.counts.get(topic, 0) + 1  # no one to hear or keep it
                 continue
-            self._publish(topic, convert.float_msg(out.value), convert.ns_round(out.t))
+            self._publish_raw(topic, cdr.pack_float64(out.value), convert.ns_round(out.t))
 
     def on_clock(self, raw: bytes) -> None:
         self.clock_ns = cdr.parse_clock(raw)

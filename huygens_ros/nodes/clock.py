@@ -60,10 +60,10 @@ class ClockNode(Node):
         self.pub_motion = self.create_publisher(Float64MultiArray, topics.motion(me), data)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, qos.clock_qos())
         # Who must be listening before the first kick, or it would be lost (volatile QoS).
-        a, g = int(with_analyzer), int(with_photogate)
+        a, g, s = int(with_analyzer), int(with_photogate), int(setup.with_scene)
         self.expected = {
-            self.pub_impact: n - 1 + a, self.pub_status: n - 1 + g + a,
-            self.pub_motion: g + a, self.pub_clock: a,
+            self.pub_impact: n - 1 + a + s, self.pub_status: n - 1 + g + a + s,
+            self.pub_motion: g + a + s, self.pub_clock: a,
         }
         # Raw: the stamps are read straight from the CDR bytes (see ros/cdr.py), on the
         # critical path of every kick.

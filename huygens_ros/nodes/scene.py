@@ -43,7 +43,6 @@ class SceneNode(Node):
             rod=values.number("rod_length"), spacing=values.number("spacing"))
         self.scene = Scene(geometry, fps=values.number("fps"), flash=values.number("flash"))
         self.progress = ClockProgress(n, counts_impacts=False)
-        self.pub = self.create_publisher(MarkerArray, topics.SCENE, qos.data_qos())
         self.wall0: float | None = None  # wall time of simulated 0 at the given rate
         self.taps = RawTaps(self)
         data = qos.data_qos()
@@ -52,6 +51,7 @@ class SceneNode(Node):
             self.taps.add(Float64MultiArray, topics.motion(name), self._motion_cb(k), data)
             # Default liveliness: compatible with the statuses' lease, and never watched.
             self.taps.add(Int64MultiArray, topics.lockstep(name), self._status_cb(k), data)
+        self.pub = self.create_publisher(MarkerArray, topics.SCENE, qos.data_qos())
 
     def on_impact(self, raw: bytes) -> None:
         name, stamp = cdr.parse_header(raw)

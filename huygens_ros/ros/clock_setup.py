@@ -44,6 +44,7 @@ class ClockSetup:
     quiet_time: float
     with_photogate: bool
     with_analyzer: bool
+    with_scene: bool = False
 
 
 def core_params(values: Values) -> ClockParams:
@@ -154,4 +155,4 @@ def clock_setup(given: Mapping[str, object], *, index: int) -> ClockSetup:
         loss_timeout=values.number("loss_timeout"),
         startup_timeout=values.number("startup_timeout"),
         quiet_time=values.number("quiet_time"), with_photogate=values.flag("with_photogate"),
-        with_analyzer=values.flag("with_analyzer"))
+        with_analyzer=values.flag("with_analyzer"), with_scene=values.flag("with_scene"))

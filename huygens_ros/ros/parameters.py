@@ -201,6 +201,8 @@ CLOCK: tuple[Param, ...] = (
     replace(WITH_ANALYZER, meaning="an analyzer listens: wait for it, follow its acks"),
     Param("with_photogate", "bool", False, "a photogate listens: wait for it",
           launcher=True),
+    Param("with_scene", "bool", False, "a scene node listens: wait for it (it draws from the "
+          "first kick)", launcher=True),
     USE_SIM_TIME,
 )
 

@@ -63,6 +63,13 @@ def shown_delay(page: Any) -> tuple[float, float] | None:
     return (float(match.group(1)), float(match.group(2))) if match else None
 
 
+def dismiss_tips(page: Any) -> None:
+    """Close the onboarding tooltips a first start shows (as a person would)."""
+    for button in page.locator("[aria-label='Dismiss']").all():
+        if button.is_visible():
+            button.click()
+
+
 def scene_canvas(page: Any) -> dict[str, float]:
     """The 3D panel's canvas: the largest canvas on the page."""
     boxes = [c.bounding_box() for c in page.locator("canvas").all()]
@@ -156,6 +163,7 @@ def test_a_bag_in_studio_shows_the_bags_values_and_the_pendulums() -> None:
 
         image, masks = wait_for("the pendulums drawn", drawn, 60)
         if SHOTS:
+            dismiss_tips(page)
             page.screenshot(path=str(SHOTS / "foxglove_bag.png"))
         elapsed = time.monotonic() - started
     g = truth["geometry"]
@@ -207,6 +215,8 @@ def test_a_live_run_in_studio_shows_values_the_run_published(tmp_path: Path) -> 
             wait_for("the pendulums drawn", lambda: all(
                 m.sum() > 30 for m in classes(pixels(page, box)[0]).values()), 60)
             if SHOTS:
+                dismiss_tips(page)
+                time.sleep(2)  # a few more frames for the picture
                 page.screenshot(path=str(SHOTS / "foxglove_live.png"))
     finally:
         os.killpg(rig.pid, signal.SIGINT)
