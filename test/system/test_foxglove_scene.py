@@ -46,6 +46,7 @@ def test_the_scene_bag_is_remade_exactly_and_the_run_is_the_same_without_it(
     fps = open_bag(SHIPPED).metadata["scene"]["fps"]
     step = scene.step_ns(fps)
     end = open_bag(SHIPPED).end_ns
+    assert end is not None
     assert [t for t, _ in shipped] == [k * step for k in range(end // step + 1)]
     assert remade == shipped
 
