@@ -118,8 +118,11 @@ def main(argv: list[str] | None = None) -> int:
     with Viewer(args.url, wanted=(lambda t: t in wanted) if wanted is not None
                 else (lambda _t: True)) as viewer:
         sys.stdin.read()
+    import resource
+
+    own = resource.getrusage(resource.RUSAGE_SELF)
     print(json.dumps({"counts": viewer.counts, "selected": viewer.selected,
-                      "error": viewer.error}))
+                      "error": viewer.error, "cpu": own.ru_utime + own.ru_stime}))
     return 0
 
 

@@ -2,7 +2,9 @@
 
 The same run (Fig. 6 case unless --config) without a live view, with one nobody watches,
 with a viewer on the shipped layout's topics, and with a viewer on every topic, taking
-turns; each timed as `bench graph` times it (from the clocks' start to the summary).
+turns; each timed as `bench graph` times it (from the clocks' start to the summary), and
+its CPU time counted (all its processes and the viewer's: a figure other work on the
+machine leaves alone, unlike the rate).
 The viewer is a Foxglove WebSocket client (huygens_ros/live/viewer.py) in a process of its
 own at the live node's niceness, as a person's viewer yields to the run.
 """
@@ -12,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import resource
 import socket
 import subprocess
 import sys
@@ -60,22 +63,34 @@ def run_once(periods: int, config: str | None, wanted: list[str] | None | bool,
         port = free_port()
         if live:
             cmd += ["--live", str(port)]
+        cpu0 = _children_cpu()
         t0 = time.monotonic()
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         viewer = _viewer(port, wanted) if wanted is not False else None  # type: ignore[arg-type]
         out, err = proc.communicate()
         total = time.monotonic() - t0
-        received = 0
+        received, viewer_cpu = 0, 0.0
         if viewer is not None:
-            got, _ = viewer.communicate("")
-            received = sum(json.loads(got)["counts"].values())
+            got = json.loads(viewer.communicate("")[0])
+            received, viewer_cpu = sum(got["counts"].values()), got["cpu"]
+        cpu = _children_cpu() - cpu0
         if proc.returncode != 0:
             raise RuntimeError(f"rig failed ({proc.returncode}): {err[-500:]}")
         stamps = [float(m.group(1)) for m in re.finditer(
             r"\[INFO\] \[(\d+\.\d+)\] \[clock_\d\]: clock_\d running", err + out)]
         end = Path(f"{tmp}/s.json").stat().st_mtime
         run = end - min(stamps) if stamps else total
-        return {"seconds": run, "periods_per_s": periods / run, "received": received}
+        return {"seconds": run, "periods_per_s": periods / run, "received": received,
+                "cpu_ms_per_period": 1e3 * (cpu - viewer_cpu) / periods,
+                "viewer_ms_per_period": 1e3 * viewer_cpu / periods}
+
+
+def _children_cpu() -> float:
+    """CPU seconds of every process this one has reaped: the rig's nodes (reaped by the
+    launcher, which this process reaps) and the viewer; what other work on the machine
+    does not change, unlike a rate."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -94,11 +109,16 @@ def main(argv: list[str] | None = None) -> int:
         for name, (live, wanted) in CASES.items():
             results[name].append(run_once(args.periods, config, wanted, live))
     floor = max(r["periods_per_s"] for r in results["none"])
-    print(f"{'case':24} {'best periods/s':>15} {'vs none':>8} {'viewer got':>11}")
+    cpu_floor = min(r["cpu_ms_per_period"] for r in results["none"])
+    print("rig CPU: every process of the run, the live node's included; the viewer's apart")
+    print(f"{'case':24} {'best periods/s':>15} {'vs none':>8} {'rig CPU ms/per.':>16} "
+          f"{'vs none':>8} {'viewer ms/per.':>15} {'viewer got':>11}")
     for name, rs in results.items():
         best = max(rs, key=lambda r: r["periods_per_s"])
+        cpu = min(r["cpu_ms_per_period"] for r in rs)
+        seen = min(r["viewer_ms_per_period"] for r in rs)
         print(f"{name:24} {best['periods_per_s']:15.0f} {best['periods_per_s'] / floor:8.3f} "
-              f"{int(best['received']):11d}")
+              f"{cpu:16.3f} {cpu / cpu_floor:8.3f} {seen:15.3f} {int(best['received']):11d}")
     return 0
 
 
