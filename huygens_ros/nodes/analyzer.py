@@ -53,7 +53,8 @@ from huygens_ros.sim.lockstep import ClockState
 from huygens_ros.view import markers, scene
 
 NOT_EXACT = 4  # exit code: the run ended, but it is not the exact model's (see "reason")
-# s: how long a finished run waits for the scene's last frames before closing the bag.
+# s: a finished run waits for the scene's last frames while they keep coming; this long
+# without one, it closes the bag without the rest.
 SCENE_GRACE = 10.0
 
 if TYPE_CHECKING:
@@ -142,7 +143,7 @@ class AnalyzerNode(Node):
         if self.scene_step:
             from visualization_msgs.msg import MarkerArray
 
-            self.taps.add(MarkerArray, topics.SCENE, self.on_scene, data)
+            self.taps.add(MarkerArray, topics.SCENE, self.on_scene, qos.scene_qos())
         # The gate's progress releases crossings, so a stop that came before it (a status
         # already here) must be in the sequencer first.
         self.taps.add(Int64MultiArray, topics.PHOTOGATE_STATUS, self.on_gate, status, last=True)
@@ -353,10 +354,11 @@ class AnalyzerNode(Node):
         stamp = markers.array_stamp(raw)
         if stamp is not None:
             self.scene_last = max(self.scene_last, stamp)
+            self.scene_wait = None  # it is still drawing: wait on
             self._write(topics.SCENE, stamp, raw)
 
     def scene_drawn(self) -> bool:
-        """Live: the scene's frames up to the run's end are in (or it took too long)."""
+        """Live: the scene's frames up to the run's end are in (or it stopped coming)."""
         if not self.scene_step or self.expect:
             return True
         last = scene.last_frame(self.clocks.end, self.scene_step) * self.scene_step

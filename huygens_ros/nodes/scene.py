@@ -51,7 +51,7 @@ class SceneNode(Node):
             self.taps.add(Float64MultiArray, topics.motion(name), self._motion_cb(k), data)
             # Default liveliness: compatible with the statuses' lease, and never watched.
             self.taps.add(Int64MultiArray, topics.lockstep(name), self._status_cb(k), data)
-        self.pub = self.create_publisher(MarkerArray, topics.SCENE, qos.data_qos())
+        self.pub = self.create_publisher(MarkerArray, topics.SCENE, qos.scene_qos())
 
     def on_impact(self, raw: bytes) -> None:
         name, stamp = cdr.parse_header(raw)

@@ -12,6 +12,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
+from huygens_ros.ros import topics
 from huygens_ros.ros.topics import DEPTH
 
 
@@ -37,6 +38,14 @@ def latched_qos() -> QoSProfile:
         history=HistoryPolicy.KEEP_LAST, depth=1,
         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
     )
+
+
+def scene_qos() -> QoSProfile:
+    """The scene's frames: nothing holds the scene back (it only listens), so its bursts
+    (a backlog drawn at once) need a history deep enough for the recorder to catch up."""
+    profile = data_qos()
+    profile.depth = topics.SCENE_DEPTH
+    return profile
 
 
 def clock_qos() -> QoSProfile:

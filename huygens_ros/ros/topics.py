@@ -22,6 +22,9 @@ EVENTS = "/rig/events"
 # The rig as a picture (visualization_msgs/MarkerArray), by the scene node; recorded when
 # a run has one.
 SCENE = "/scene/markers"
+# Frames (~1 kB) a recorder may fall behind the scene without losing one: at rate 0 the
+# scene draws its backlog as fast as it can, tens of thousands of frames a second.
+SCENE_DEPTH = 100_000
 
 # Deep enough for the analyzer's flow-control lead (about 70 periods in flight per
 # clock); reliable so that nothing the clocks publish is ever dropped.

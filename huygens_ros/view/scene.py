@@ -158,17 +158,28 @@ class Scene:
         return markers.marker_array(t_ns, FRAME_ID, out)
 
     def _kicked(self, k: int, t: float) -> bool:
-        return any(t - self.flash < s <= t for s in self.clocks[k].kicks)
+        return _flashing(self.clocks[k].kicks, t - self.flash, t)
 
     def _knocked(self, i: int, t: float) -> bool:
         d = self.geometry.delays[i]
-        return any(t - self.flash < s + d[j] <= t
-                   for j, c in enumerate(self.clocks) if j != i for s in c.kicks)
+        return any(_flashing(c.kicks, t - self.flash - d[j], t - d[j])
+                   for j, c in enumerate(self.clocks) if j != i)
 
     def _forget(self, t: float) -> None:
         for c in self.clocks:
             while c.kicks and c.kicks[0] < t - self._reach:
                 c.kicks.popleft()
+
+
+def _flashing(kicks: deque[float], after: float, until: float) -> bool:
+    """A kick in (after, until]: kicks come in time order, older ones are forgotten, so
+    only the first few are looked at however many are queued ahead of the picture."""
+    for s in kicks:
+        if s > until:
+            return False
+        if s > after:
+            return True
+    return False
 
 
 def _marks(ns: str, points: list[Point], size: float, color: Color) -> Marker:
