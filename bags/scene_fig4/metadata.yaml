@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 420378801918
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 11138
+  message_count: 11151
   topics_with_message_count:
   - topic_metadata:
       name: /wall/impacts
@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_e60f9fe34d697f0939ad49d33158693c1277fbac0e2f04b7c2995dc21c89b422
-    message_count: 62
+    message_count: 20
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -182,7 +182,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_8cd1048c2f186b6bd9a92472dc1ce51723c0833a221e2b7aecfff111774f4b49
-    message_count: 6
+    message_count: 11
   - topic_metadata:
       name: /rig/events
       type: std_msgs/msg/String
@@ -226,7 +226,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_e60f9fe34d697f0939ad49d33158693c1277fbac0e2f04b7c2995dc21c89b422
-    message_count: 81
+    message_count: 101
   - topic_metadata:
       name: /clock_1/motion
       type: std_msgs/msg/Float64MultiArray
@@ -292,7 +292,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_e60f9fe34d697f0939ad49d33158693c1277fbac0e2f04b7c2995dc21c89b422
-    message_count: 107
+    message_count: 137
   - topic_metadata:
       name: /clock_2/motion
       type: std_msgs/msg/Float64MultiArray
@@ -369,17 +369,18 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 420378801918
-    message_count: 11138
+    message_count: 11151
   custom_data:
     clocks: '2'
     config: '{"analyzer": {}, "clock_1": {"alpha": 0.0007, "clocks": 2, "h": 0.032,
       "initial_phase": 0.0, "mu": 0.00254, "noise": 0.093, "omega": 4.48814, "periods":
       300, "rate": 0.0, "reference_period": 1.3999530556487958, "seed": 1, "with_analyzer":
-      true, "with_photogate": true}, "clock_2": {"alpha": 0.0007, "clocks": 2, "h":
-      0.032, "initial_phase": 2.5132741228718345, "mu": 0.00254, "noise": 0.093, "omega":
-      4.48784, "periods": 300, "rate": 0.0, "reference_period": 1.3999530556487958,
-      "seed": 1, "with_analyzer": true, "with_photogate": true}, "photogate": {"clocks":
-      2, "gate": 0.0, "seed": 1, "timing_uncertainty": 0.001, "with_analyzer": true}}'
+      true, "with_photogate": true, "with_scene": true}, "clock_2": {"alpha": 0.0007,
+      "clocks": 2, "h": 0.032, "initial_phase": 2.5132741228718345, "mu": 0.00254,
+      "noise": 0.093, "omega": 4.48784, "periods": 300, "rate": 0.0, "reference_period":
+      1.3999530556487958, "seed": 1, "with_analyzer": true, "with_photogate": true,
+      "with_scene": true}, "photogate": {"clocks": 2, "gate": 0.0, "seed": 1, "timing_uncertainty":
+      0.001, "with_analyzer": true}}'
     config_file: config/paper_fig4_eps1.5e-4.yaml
     huygens_ros_version: 0.1.0
     periods: '300'
