@@ -78,8 +78,8 @@ DELEGATED: dict[str, tuple[str, str]] = {
     "lockmap": ("huygens_ros.studies.lockmap", "sweep alpha and eps: where do the clocks lock?"),
     "calibrate": ("huygens_ros.lab.calibrate.cli", "the twin's parameters from a recording"),
     "bench": ("huygens_ros.studies.bench",
-              "benchmarks: `bench core`, `bench graph`, `bench faults`, `bench hosts`, "
-              "`bench calibrate`"),
+              "benchmarks: `bench core`, `bench graph`, `bench live`, `bench faults`, "
+              "`bench hosts`, `bench calibrate`"),
 }
 
 
@@ -98,6 +98,7 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--nodes", type=cli_args.names, default=None, metavar="NAME[,NAME...]",
                      help="start only these nodes (clock_1, ..., photogate, analyzer): the "
                      "others run on other hosts with the same options (needs --domain-id)")
+    cli_args.add_view_options(run, scene=True)
     _common(run)
     play = sub.add_parser("play", help="play a bag back (like `ros2 bag play`)")
     play.add_argument("bag", type=Path)
@@ -107,6 +108,7 @@ def parser() -> argparse.ArgumentParser:
     play.add_argument("--topics", nargs="+", default=None, help="only these topics")
     play.add_argument("--loop", action="store_true")
     play.add_argument("--summary", type=Path)
+    cli_args.add_view_options(play, scene=False)
     _common(play)
     for name, (_module, help_) in DELEGATED.items():
         s = sub.add_parser(name, help=help_, add_help=False)
@@ -154,6 +156,11 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict[s
         "config_file": str(args.config) if args.config else None,
         "predictions": predictions(cores[names[0]], cores[names[1]], clocks[names[0]]),
     }
+    if getattr(args, "scene", None) is not None:
+        nodes["scene"] = _scene_params(args, nodes[names[0]])
+        run_info["scene"] = {"fps": nodes["scene"]["fps"]}
+        for n in names:
+            nodes[n]["with_scene"] = True
     nodes["analyzer"] = {
         **analyzer, "clocks": args.clocks, "record": str(args.record or ""),
         "summary_file": str(args.summary or ""), "with_photogate": True,
@@ -161,6 +168,43 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict[s
         "predictions": json.dumps(run_info["predictions"]),
     }
     return nodes, run_info
+
+
+def _scene_params(args: argparse.Namespace, clock_1: dict[str, object]) -> dict[str, object]:
+    """The scene draws the wall as clock_1 has it (positions, speed of the knocks)."""
+    values = {"clocks": args.clocks, "fps": float(args.scene), "rate": args.rate,
+              "positions": clock_1.get("positions", [0.0]),
+              "sound_speed": float(clock_1.get("sound_speed", 6420.0))}  # type: ignore[arg-type]
+    with _culprit("scene"):
+        parameters.check(parameters.SCENE, values)
+    return values
+
+
+def _live(args: argparse.Namespace, nodes: dict[str, dict[str, object]], order: list[str],
+          exes: dict[str, str]) -> tuple[str, ...]:
+    """--live: the live view's node, started first so it sees every topic appear; it
+    serves until the run is over (the nodes that serve so)."""
+    if args.live is None:
+        return ()
+    _check_listen(args.live_address, args.live)
+    nodes["live"] = {"port": args.live, "address": args.live_address}
+    with _culprit("live"):
+        parameters.check(parameters.LIVE, nodes["live"])
+    order.insert(0, "live")
+    exes["live"] = "live"
+    return ("live",)
+
+
+def _check_listen(address: str, port: int) -> None:
+    """Refuse before the run a port the live view could not listen on."""
+    import socket
+
+    try:
+        with socket.create_server((address, port)):
+            pass
+    except (OSError, OverflowError) as e:
+        raise UsageError(f"--live {port} --live-address {address}: cannot listen there: "
+                         f"{getattr(e, 'strerror', None) or e}") from None
 
 
 @contextlib.contextmanager
@@ -213,6 +257,8 @@ def predictions(c1: ClockParams, c2: ClockParams, values: dict[str, object]) -> 
     return out
 
 
+# Niceness by executable (others 5): the viewers' nodes never slow the exact run.
+NICE = {"clock": 0, "scene": 10, "live": 10}
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 WHY: dict[int, str] = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated (SIGTERM)",
        signal.SIGHUP: "hangup (the terminal closed)"}
@@ -237,6 +283,7 @@ class Roles:
     watch: str
     upstream: dict[str, tuple[str, ...]] = field(default_factory=dict)
     finite: bool = True
+    serving: tuple[str, ...] = ()  # nodes that serve until told: stopped once watch ends
 
 
 def _say(text: str) -> None:
@@ -274,13 +321,14 @@ def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: li
                     if got:
                         break
                     # Clocks wait on each other every kick; the consumers only need
-                    # throughput (flow control bounds their lag), so they yield the cores.
-                    procs.start(exes[name], name, params,
-                                nice=0 if exes[name] == "clock" else 5,
+                    # throughput (flow control bounds their lag), so they yield the cores;
+                    # what only shows the run to a person yields to everything.
+                    procs.start(exes[name], name, params, nice=NICE.get(exes[name], 5),
                                 env=(env or {}).get(name))
                 if not got:
                     code, why = _supervise(procs, roles, lambda: bool(got))
                 if not got and not why:
+                    _stop_serving(procs, roles.serving)
                     # The others finish on their own after the run.
                     procs.wait_all(timeout=10.0, stop=lambda: bool(got))
             finally:
@@ -299,6 +347,15 @@ def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: li
         _say(f"{WHY.get(got[0], 'stopped')}; every node stopped")
         return 1 if failed else 128 + got[0]
     return 1 if failed else code
+
+
+def _stop_serving(procs: Processes, names: tuple[str, ...]) -> None:
+    """Ctrl-C to the nodes that would serve for ever (a live view), as to a whole run."""
+    for n in procs.nodes:
+        if n.name in names and n.proc.poll() is None:
+            n.interrupted = True
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(n.proc.pid, signal.SIGINT)
 
 
 def _supervise(procs: Processes, roles: Roles, stopped: Callable[[], bool]) -> tuple[int, str]:
@@ -373,13 +430,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     # this host's nodes can be seen ending.
     upstream = {n: tuple(m for m in names if m != n and m in local) for n in names}
     upstream["photogate"] = tuple(m for m in names if m in local)
+    order = [n for n in ("analyzer", "photogate", *names) if n in local]
+    if "scene" in local:
+        # Before the clocks: it hears their motion from the start; it ends after them.
+        order.insert(1 if "analyzer" in local else 0, "scene")
+        exes["scene"] = "scene"
+        upstream["scene"] = tuple(m for m in names if m in local)
+    # The hash covers the run's nodes; the live view is this host's viewer, not one of them.
+    run = rig_config.RigConfig(rig_config.run_hash(nodes), tuple(nodes)).to_env()
+    serving = _live(args, nodes, order, exes)
     # The analyzer ends the run where it runs; elsewhere the run ends with this host's nodes.
     roles = Roles("analyzer" if "analyzer" in local else "", upstream,
-                  finite=args.periods > 0)
-    run = rig_config.RigConfig(rig_config.run_hash(nodes), tuple(nodes)).to_env()
-    return launch(nodes, domain=args.domain_id,
-                  order=[n for n in ("analyzer", "photogate", *names) if n in local],
-                  exes=exes, roles=roles, env={n: {rig_config.ENV: run} for n in local})
+                  finite=args.periods > 0, serving=serving)
+    return launch(nodes, domain=args.domain_id, order=order, exes=exes, roles=roles,
+                  env={n: {rig_config.ENV: run} for n in local})
 
 
 def _local_nodes(args: argparse.Namespace, run: list[str]) -> list[str]:
@@ -444,8 +508,9 @@ def cmd_play(args: argparse.Namespace) -> int:
         # The player needs throughput, not latency: asynchronous sends (docs/SPEED.md)
         # unless the user chose a mode.
         env["player"] = {"RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS"}
-    roles = (Roles("analyzer", {"player": ()}) if args.analyze
-             else Roles("player", finite=not args.loop))
+    serving = _live(args, nodes, order, exes)
+    roles = (Roles("analyzer", {"player": ()}, serving=serving) if args.analyze
+             else Roles("player", finite=not args.loop, serving=serving))
     return launch(nodes, domain=args.domain_id, order=order, exes=exes, roles=roles, env=env)
 
 

@@ -1,4 +1,4 @@
-"""`huygens-rig bench core|graph`: how fast, measured, never asserted in a test.
+"""`huygens-rig bench core|graph|live`: how fast, measured, never asserted in a test.
 
 graph: the full rig (2 clocks, photogate, analyzer) for N periods, timed from the clocks'
 start to the analyzer's summary, beside the floor: the bare round trip of two rclpy
@@ -156,7 +156,7 @@ def paper_config() -> str | None:
 
 # Benchmarks that are programs of their own, by name: their modules in studies/.
 OWN_OPTIONS = {"core": "bench_core", "faults": "soak", "hosts": "bench_hosts",
-               "calibrate": "bench_calibrate"}
+               "calibrate": "bench_calibrate", "live": "bench_live"}
 
 
 def main(argv: list[str] | None = None) -> int:
