@@ -5,7 +5,7 @@ from pathlib import Path
 from setuptools import Extension, find_packages, setup
 
 PACKAGE = "huygens_ros"
-EXECUTABLES = ["clock", "photogate", "analyzer", "player"]
+EXECUTABLES = ["clock", "clock_host", "photogate", "analyzer", "player"]
 
 
 def manifest_version() -> str:

@@ -10,7 +10,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -109,8 +109,12 @@ class Processes:
         self.nodes: list[Node] = []
 
     def start(self, exe: str, name: str, params_file: Path, *extra: str,
-              nice: int = 0, env: dict[str, str] | None = None) -> Node:
-        cmd = [*executable(exe), "--ros-args", "-r", f"__node:={name}",
+              nice: int = 0, env: dict[str, str] | None = None,
+              args: Sequence[str] = (), rename: bool = True) -> Node:
+        """`name`: the node's (remapped with __node:=), or with `rename` off the process's
+        only (a host of several nodes, each named by its code; `args` name them)."""
+        remap = ["-r", f"__node:={name}"] if rename else []
+        cmd = [*executable(exe), *args, "--ros-args", *remap,
                "--params-file", str(params_file), *extra]
         proc = subprocess.Popen(cmd, env={**self.env, **(env or {})}, start_new_session=True,
                                 stdin=subprocess.DEVNULL, preexec_fn=child_setup(nice=nice))

@@ -35,15 +35,15 @@ class UsageError(HuygensError):
     """Bad command-line arguments (exit code 2)."""
 
 
-# Every clock is a process of its own (an rclpy participant, ~80 MB, ~0.5 s to start) and
-# each of its kicks waits on a status from every other clock, so a period costs N^2
-# messages.  On the two-core machines this project targets, 12 clocks still run (slower
-# than 2 by about 20 times) and 16 made no progress at all: the launcher refuses more
-# than 12 rather than start a run that cannot move.
-MAX_CLOCKS = 12
+# Each clock is a node; alone in its process (the default) it is an rclpy participant of
+# its own (~80 MB, ~0.5 s to start) and a period costs N^2 messages between the clocks.
+# `--per-process K` hosts K clocks per process (composition, nodes/composed.py): their
+# messages to each other stay in the process.  32 clocks run on two cores either way.
+MAX_CLOCKS = 32
 INT64_MAX = 2**63 - 1
 _count = cli_args.integer(0)
-_clocks = cli_args.integer(2, MAX_CLOCKS, " (each clock is a process; N^2 messages a period)")
+_clocks = cli_args.integer(2, MAX_CLOCKS, " (each clock is a node)")
+_per_process = cli_args.integer(1, MAX_CLOCKS, " (clocks per process)")
 _rate = cli_args.number(0.0, " (0 = as fast as possible)")
 _offset = cli_args.number(0.0, " s")
 
@@ -81,6 +81,8 @@ def parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="start the clocks, photogate and analyzer")
     run.add_argument("--config", type=Path, help="ROS 2 parameter file (sections per node)")
     run.add_argument("--clocks", type=_clocks, default=2, help=f"2..{MAX_CLOCKS}")
+    run.add_argument("--per-process", type=_per_process, default=1, metavar="K",
+                     help="clocks per process (composition; default 1: each its own)")
     run.add_argument("--periods", type=_count, default=1000,
                      help="stop after clock_1 completes N periods (0 = until Ctrl-C)")
     run.add_argument("--record", type=Path, help="record an MCAP bag into this new directory")
@@ -236,7 +238,8 @@ def _say(text: str) -> None:
 
 def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: list[str],
            exes: dict[str, str], roles: Roles, quiet: bool = False,
-           env: dict[str, dict[str, str]] | None = None) -> int:
+           env: dict[str, dict[str, str]] | None = None,
+           host_args: dict[str, list[str]] | None = None) -> int:
     """Start the nodes (in `order`), supervise them all, stop every one cleanly."""
     lease = DomainLease(domain)
     common = ros_defaults(dict(os.environ))
@@ -262,9 +265,11 @@ def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: li
                         break
                     # Clocks wait on each other every kick; the consumers only need
                     # throughput (flow control bounds their lag), so they yield the cores.
+                    hosted = (host_args or {}).get(name)
                     procs.start(exes[name], name, params,
-                                nice=0 if exes[name] == "clock" else 5,
-                                env=(env or {}).get(name))
+                                nice=0 if exes[name].startswith("clock") else 5,
+                                env=(env or {}).get(name), args=hosted or (),
+                                rename=hosted is None)
                 if not got:
                     code, why = _supervise(procs, roles, lambda: bool(got))
                 if not got and not why:
@@ -349,13 +354,29 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.summary is not None:
         _check_output("--summary", args.summary, directory=False)
     names = [n for n in nodes if n.startswith("clock_")]
-    exes = {n: "clock" for n in names} | {"photogate": "photogate", "analyzer": "analyzer"}
+    hosts = clock_processes(names, args.per_process)
+    exes = {p: ("clock" if len(c) == 1 else "clock_host") for p, c in hosts.items()}
+    exes |= {"photogate": "photogate", "analyzer": "analyzer"}
     # The clocks end together (lockstep), the photogate once it has seen them end.
-    upstream = {n: tuple(m for m in names if m != n) for n in names}
-    upstream["photogate"] = tuple(names)
+    upstream = {p: tuple(m for m in hosts if m != p) for p in hosts}
+    upstream["photogate"] = tuple(hosts)
     roles = Roles("analyzer", upstream, finite=args.periods > 0)
-    return launch(nodes, domain=args.domain_id, order=["analyzer", "photogate", *names],
-                  exes=exes, roles=roles)
+    host_args = {p: ["--processes", str(len(hosts)), *c] for p, c in hosts.items() if len(c) > 1}
+    return launch(nodes, domain=args.domain_id, order=["analyzer", "photogate", *hosts],
+                  exes=exes, roles=roles, host_args=host_args)
+
+
+def clock_processes(names: list[str], per_process: int) -> dict[str, list[str]]:
+    """The clock processes of a run: name -> the clocks it runs, K at a time in order (a
+    lone clock's process is named for it; a host of several for its first)."""
+    groups = [names[i:i + per_process] for i in range(0, len(names), per_process)]
+    return {(g[0] if len(g) == 1 else host_name(g)): g for g in groups}
+
+
+def host_name(clocks: list[str]) -> str:
+    """What a host of several clocks names its own node (nodes/composed.py, which imports
+    rclpy and so is not imported here): clock_host_<its first clock's number>."""
+    return "clock_host_" + clocks[0].rpartition("_")[2]
 
 
 # -- play -----------------------------------------------------------------------------------

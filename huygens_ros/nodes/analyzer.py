@@ -90,7 +90,7 @@ class AnalyzerNode(Node):
         self.released = [-1] * n  # ns: the latest crossing handed to the analysis
         self.watcher = None if self.playback else Watcher(
             self, self.names, me=None, lease=lease, loss_timeout=loss_timeout,
-            done=self.clocks.done, on_revived=self._revived)
+            done=self.clocks.done, spoke=self.clocks.spoke, on_revived=self._revived)
         self.crossings = 0
         self.gate: GateStatus | None = None
         self.clock_ns = 0

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, Header, Int64, Int64MultiArray
 
@@ -21,13 +23,28 @@ from huygens_ros.nodes.common import (
 from huygens_ros.nodes.watch import Watcher, foreign, publish_identity, went_back
 from huygens_ros.ros import cdr, convert, parameters, qos, topics
 from huygens_ros.ros.clock_setup import clock_setup
-from huygens_ros.sim.lockstep import ClockProcess, ClockState
+from huygens_ros.sim.lockstep import ClockProcess, ClockState, Kick, Status
 from huygens_ros.sim.pendulum import INF
 
 
+@dataclass(frozen=True)
+class Placement:
+    """Where a clock's peers run.  Alone (its own process), it reads the wire itself; in a
+    host (composition, nodes/composed.py) the host reads it once for all its clocks and
+    hands each the others' messages in process."""
+
+    hosted: bool = False
+    processes: int = 0  # clock processes in the run (0: unknown, every other clock alone)
+    local: int = 1  # clocks in this process
+
+    def other_processes(self, clocks: int) -> int:
+        """Clock processes other than this one: each reads this clock's impacts once."""
+        return self.processes - 1 if self.processes else clocks - self.local
+
+
 class ClockNode(Node):
-    def __init__(self) -> None:
-        super().__init__("clock")
+    def __init__(self, name: str = "clock", *, placement: Placement = Placement()) -> None:
+        super().__init__(name)
         values = declare_parameters(self, parameters.CLOCK)
         n = values.integer("clocks")
         setup = clock_setup(values, index=index_of(self.get_name(), n))
@@ -50,21 +67,36 @@ class ClockNode(Node):
 
         me = self.names[self.me]
         self.pub_identity = publish_identity(self, me)
-        self.watcher = Watcher(self, self.names, me=self.me, lease=lease,
-                               loss_timeout=loss_timeout, done=self._peer_done)
         self.last_stamp = [-1] * n
         self.refused: str | None = None  # a stranger's message, refused
+        self.lease, self.loss_timeout = lease, loss_timeout
         data, status = qos.data_qos(), qos.status_qos(lease)
         self.pub_impact = self.create_publisher(Header, topics.IMPACTS, data)
         self.pub_status = self.create_publisher(Int64MultiArray, topics.lockstep(me), status)
         self.pub_motion = self.create_publisher(Float64MultiArray, topics.motion(me), data)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, qos.clock_qos())
-        # Who must be listening before the first kick, or it would be lost (volatile QoS).
+        # Who must be listening before the first kick, or it would be lost (volatile QoS):
+        # every other clock process (one reader each), the photogate, the analyzer.
         a, g = int(with_analyzer), int(with_photogate)
+        others = placement.other_processes(n)
         self.expected = {
-            self.pub_impact: n - 1 + a, self.pub_status: n - 1 + g + a,
+            self.pub_impact: others + a, self.pub_status: others + g + a,
             self.pub_motion: g + a, self.pub_clock: a,
         }
+        self.with_analyzer = with_analyzer
+        self.ack = -INF if with_analyzer else INF
+        self.kicks_sent = 0
+        self.motion_sent = 0
+        self.callbacks = 0
+        self.watcher: Watcher | None = None
+        if not placement.hosted:
+            self._subscribe(data, status)
+
+    def _subscribe(self, data: QoSProfile, status: QoSProfile) -> None:
+        """Alone in its process: the wire is the only way in."""
+        self.watcher = Watcher(self, self.names, me=self.me, lease=self.lease,
+                               loss_timeout=self.loss_timeout, done=self._peer_done,
+                               spoke=self._peer_spoke)
         # Raw: the stamps are read straight from the CDR bytes (see ros/cdr.py), on the
         # critical path of every kick.
         self.create_subscription(Header, topics.IMPACTS, self.on_impact, data, raw=True)
@@ -76,12 +108,8 @@ class ClockNode(Node):
                 event_callbacks=SubscriptionEventCallbacks(
                     liveliness=self.watcher.liveliness(j)),
             )
-        self.ack = -INF if with_analyzer else INF
-        if with_analyzer:
+        if self.with_analyzer:
             self.create_subscription(Int64, topics.ACK, self.on_ack, qos.latched_qos())
-        self.kicks_sent = 0
-        self.motion_sent = 0
-        self.callbacks = 0
 
     # -- callbacks: only hand values to the protocol ----------------------------------------
     def on_impact(self, raw: bytes) -> None:
@@ -97,7 +125,7 @@ class ClockNode(Node):
             self._refuse(went_back(name, stamp, self.last_stamp[j]))
             return
         self.last_stamp[j] = stamp
-        if self.proc.gone[j]:
+        if self.proc.gone[j] and self.watcher is not None:
             self.watcher.alive(j, "an impact of it arrived after the loss")
         self.proc.on_impact(j, stamp)
 
@@ -111,7 +139,7 @@ class ClockNode(Node):
 
         def cb(raw: bytes) -> None:
             self.callbacks += 1
-            if self.proc.gone[j]:
+            if self.proc.gone[j] and self.watcher is not None:
                 self.watcher.alive(j, "a status of it arrived after the loss")
             self.proc.on_status(cdr.parse_status(raw, n))
 
@@ -121,8 +149,13 @@ class ClockNode(Node):
         s = self.proc.status[j]
         return s is not None and s.state == ClockState.DONE
 
+    def _peer_spoke(self, j: int) -> bool:
+        return self.proc.status[j] is not None
+
     def watch_peers(self, executor) -> None:  # noqa: ANN001
         """Run on without a peer only once it is known dead (see peers)."""
+        assert self.watcher is not None  # a hosted clock's host watches for it
+
         def drain() -> None:
             for _ in range(100000):
                 before = self.callbacks
@@ -149,7 +182,8 @@ class ClockNode(Node):
             h = min(h, (time.monotonic() - wall_start) * self.rate)
         return h
 
-    def work(self, horizon: float, *, quiet: bool = False) -> None:
+    def work(self, horizon: float, *, quiet: bool = False) -> tuple[list[Kick], Status | None]:
+        """Take what is safe, publish it; returns the kicks and the status it sent."""
         self.proc.horizon = horizon
         kicks, motion, status = self.proc.step(quiet=quiet)
         me = self.names[self.me]
@@ -165,6 +199,7 @@ class ClockNode(Node):
             self.pub_motion.publish(convert.motion_msg(arcs))
         self.kicks_sent += len(kicks)
         self.motion_sent += len(motion)
+        return kicks, status
 
     def on_shutdown(self) -> None:
         flush_publishers((self.pub_impact, self.pub_status, self.pub_motion, self.pub_clock))

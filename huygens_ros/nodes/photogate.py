@@ -59,7 +59,7 @@ class PhotogateNode(Node):
         # before this gate's progress passes the lost clock, live as in playback.
         self.watcher = None if self.with_analyzer else Watcher(
             self, self.names, me=None, lease=lease, loss_timeout=loss_timeout,
-            done=self.clocks.done)
+            done=self.clocks.done, spoke=self.clocks.spoke)
         if self.with_analyzer:
             self.create_subscription(String, topics.EVENTS, self.on_event, qos.data_qos())
         for k, name in enumerate(self.names):

@@ -27,12 +27,15 @@ def publish_identity(node: Node, name: str) -> object:
 
 
 class Watcher:
-    """Watches `names` (all but `me`); `done(k)`: k said it finished, its silence is due."""
+    """Watches `names` (all but `me`); `done(k)`: k said it finished, its silence is due;
+    `spoke(k)`: a message of k was taken (before that its silence is not yet a stall)."""
 
     def __init__(self, node: Node, names: Sequence[str], *, me: int | None, lease: float,
                  loss_timeout: float, done: Callable[[int], bool],
+                 spoke: Callable[[int], bool] = lambda k: True,
                  on_revived: Callable[[Verdict], None] | None = None) -> None:
         self.node = node
+        self.spoke = spoke
         self.names = list(names)
         self.watch = PeerWatch(names, me=me, loss_timeout=loss_timeout, lease=lease)
         self.done = done
@@ -52,7 +55,7 @@ class Watcher:
         def cb(info: QoSLivelinessChangedInfo) -> None:
             if info.alive_count == 0:
                 if not self.done(k):
-                    self.watch.lapsed(k, time.monotonic())
+                    self.watch.lapsed(k, time.monotonic(), spoke=self.spoke(k))
             elif info.alive_count_change > 0:
                 self.alive(k, "its liveliness came back")
 

@@ -123,9 +123,14 @@ class PeerWatch:
         ident = self.ident[k]
         return ident is not None and ident.host == self.host
 
-    def lapsed(self, k: int, now: float) -> None:
-        """Its liveliness lease lapsed: suspect, nothing more."""
-        if k != self.me and self.state[k] == ALIVE:
+    def lapsed(self, k: int, now: float, *, spoke: bool = True) -> None:
+        """Its liveliness lease lapsed: suspect, nothing more.
+
+        Not before it has spoken (`spoke`: a message of it was taken): while processes
+        start, a lease lapses for want of CPU, and a peer never heard is not yet part of
+        the run (the nodes' startup_timeout covers one that never comes).
+        """
+        if k != self.me and self.state[k] == ALIVE and spoke:
             self.state[k] = SUSPECT
             self.since[k] = self._next_word[k] = now
 

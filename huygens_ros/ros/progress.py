@@ -53,6 +53,10 @@ class ClockProgress:
         s = self.status[k]
         return s is not None and s.state == ClockState.DONE
 
+    def spoke(self, k: int) -> bool:
+        """A status of k has been taken: k has joined the run."""
+        return self.status[k] is not None
+
     def all_in(self, k: int) -> bool:
         """k is done, and everything it said it sent has been taken."""
         s = self.status[k]

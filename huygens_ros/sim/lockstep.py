@@ -44,6 +44,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import IntEnum
+from operator import ge
 
 from huygens_ros.errors import ParameterError
 from huygens_ros.sim.motion import Arc
@@ -185,11 +186,23 @@ class ClockProcess:
         self.forgotten = [-1] * n  # latest stamp pushed out of recent[k]
         self._urgent = True  # a state change the peers must hear at once
         self._last_promise = NEVER
+        # Peers in this process (composition) are handed every status in process, so none
+        # of them is a reason to send one on the wire.
+        self.local = [False] * n
+        self._version = 0  # counts what changes the bounds (see _changed)
+        self._cached = -1
+        self._bounds: list[float | None] = []
+        self._implicits: list[float | None] = []
+        self._limit: float | None = None
+        # Whose word the last step stopped for (-1: none, or only the horizon or the run's
+        # end): a host of several clocks steps this one again when that clock moves.
+        self.waiting_on = -1
 
     # -- what arrives ----------------------------------------------------------------------
     def on_impact(self, sender: int, stamp: int) -> None:
         if sender == self.i or self.gone[sender]:
             return
+        self._changed()
         self.seen[sender] += 1
         self.last_kick[sender] = stamp / 1e9
         self._remember(sender, stamp)
@@ -203,6 +216,7 @@ class ClockProcess:
     def on_status(self, status: Status) -> None:
         if status.index == self.i or self.gone[status.index]:
             return
+        self._changed()
         self.status[status.index] = status
         if status.index == 0 and status.end is not None and self.end is None:
             self.end = status.end
@@ -215,6 +229,7 @@ class ClockProcess:
         no longer the exact model's; the node must say so."""
         if sender == self.i or self.gone[sender]:
             return
+        self._changed()
         self.gone[sender] = True
         if sender == 0 and self.end is None and self.periods:
             self.end = self.periods * self.reference_period
@@ -289,13 +304,39 @@ class ClockProcess:
             return -INF
         if s.state != ClockState.RUNNING:
             return INF
-        seen = s.seen
-        for k in range(self.n):
-            if k != j and seen[k] < self.seen[k]:
-                return -INF
+        seen, mine = s.seen, self.seen
+        # j's own count is s.kicks, checked above: every other count at least mine.
+        if not (all(map(ge, seen[:j], mine[:j])) and all(map(ge, seen[j + 1:], mine[j + 1:]))):
+            return -INF
         return INF if s.promise == NEVER else arrival_time(s.promise, self.delay[j])
 
+    # What the checks below draw from is only what has arrived and my own kicks: between
+    # two of those (every `_changed`) the bounds are the same, so they are drawn once.
+    def _changed(self) -> None:
+        self._version += 1
+
+    def _refresh(self) -> None:
+        if self._cached == self._version:
+            return
+        self._cached = self._version
+        self._bounds = [None] * self.n
+        self._implicits = [None] * self.n
+        self._limit = None
+
+    def _bound_now(self, j: int) -> float:
+        got = self._bounds[j]
+        if got is None:
+            got = self._bounds[j] = self._bound(j)
+        return got
+
+    def _implicit_now(self, j: int) -> float:
+        got = self._implicits[j]
+        if got is None:
+            got = self._implicits[j] = self._implicit(j)
+        return got
+
     def _safe(self, t: float, kick: bool, sender: int) -> bool:
+        self._refresh()
         if self.end is None and self.periods and self.i != 0 and not self.gone[0]:
             # The run may end at clock 0's next kick; with delays its word of that comes
             # late, so never go past it undelayed.
@@ -304,11 +345,30 @@ class ClockProcess:
         # Every clock counts, coupled to me or not: it can knock one that knocks me.
         for j in range(self.n):
             if j != self.i:
-                b = self._bound(j)
+                b = self._bound_now(j)
                 if b < t or (b == t and not kick and j < sender):
-                    if self._implicit(j) <= t:
+                    if self._implicit_now(j) <= t:
+                        self.waiting_on = j
                         return False
         return True
+
+    def _end_limit(self) -> float:
+        """Clock 0's next kick comes no earlier than this, by its word or its impacts."""
+        if self._limit is not None:
+            return self._limit
+        s0 = self.status[0]
+        limit = -INF
+        if s0 is None:
+            self._limit = limit
+            return limit
+        if s0.promise != NEVER and all(map(ge, s0.seen[1:], self.seen[1:])):
+            limit = s0.promise / 1e9
+        if self.seen[0] < self.periods and self.reference_period > 0.0:
+            # Its last kick ends the run, and so may a stop (at periods * reference).
+            limit = max(limit, min(self._next_kick_floor(0),
+                                   self.periods * self.reference_period))
+        self._limit = limit
+        return limit
 
     def _before_the_end(self, t: float) -> bool:
         """Whether clock 0's next kick (which may end the run) surely comes at t or later.
@@ -317,25 +377,19 @@ class ClockProcess:
         impacts covers those I have heard; an impact of a third clock I have not heard
         cannot reach clock 0 before that clock's next kick plus its travel to clock 0.
         """
-        s0 = self.status[0]
-        if s0 is None:
-            return False
-        limit = -INF
-        if s0.promise != NEVER and all(s0.seen[k] >= self.seen[k]
-                                       for k in range(self.n) if k != 0):
-            limit = s0.promise / 1e9
-        if self.seen[0] < self.periods and self.reference_period > 0.0:
-            # Its last kick ends the run, and so may a stop (at periods * reference).
-            limit = max(limit, min(self._next_kick_floor(0),
-                                   self.periods * self.reference_period))
-        if t > limit:
+        if self.status[0] is None or t > self._end_limit():
+            self.waiting_on = 0
             return False
         for m in range(1, self.n):
             if m == self.i:
                 continue
-            arrival = max(self._bound(m), self._implicit(m))  # of its next kick, here
             to_0 = self.wall_delay[0][m] if self.wall_delay is not None else 0.0
+            b = self._bound_now(m)
+            if b - self.delay[m] + to_0 >= t:
+                continue  # its word alone is late enough (the impacts can only add)
+            arrival = max(b, self._implicit_now(m))  # of its next kick, here
             if arrival - self.delay[m] + to_0 < t:
+                self.waiting_on = m
                 return False
         return True
 
@@ -362,6 +416,7 @@ class ClockProcess:
         motion: list[list[Arc]] = []
         moved = False
         p = self.pendulum
+        self.waiting_on = -1
         while self.state != ClockState.DONE:
             k = p.next_kick_time() if self.state == ClockState.RUNNING else INF
             tau, sender = (self.pending[0][0], self.pending[0][1]) if self.pending else (INF, -1)
@@ -379,6 +434,7 @@ class ClockProcess:
                 kicks.append(Kick(stamp_ns(t), t, self.leads_at(t)))
                 self._remember(self.i, kicks[-1].stamp)
                 self._after_kick(t)
+                self._changed()
                 self._unsent_kicks += 1
                 if self._unsent_kicks >= self.motion_every or self.state != ClockState.RUNNING:
                     self._flush(motion)
@@ -417,7 +473,8 @@ class ClockProcess:
         slack = 0.1 * self.params.period
         for j in range(self.n):
             s = self.status[j]
-            if j == self.i or self.gone[j] or s is None or s.state != ClockState.RUNNING:
+            if (j == self.i or self.gone[j] or self.local[j] or s is None
+                    or s.state != ClockState.RUNNING):
                 continue
             if not self.recent[j] or self.recent[j][-1] / 1e9 + self.params.period + slack \
                     >= mine + self.delay[j]:

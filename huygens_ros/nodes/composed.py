@@ -1,0 +1,300 @@
+"""`ros2 run huygens_ros clock_host clock_1 .. clock_K`: several clock nodes in one process.
+
+ROS 2's composition: each clock is still its own node (its name, its parameters, its
+publishers on the wire: every impact, status, motion and /clock tick goes out as before,
+for the recorder and any outside listener).  What the process shares is the way in.
+rclpy has no intra-process path, so the host hands each clock's impacts and statuses to
+the other clocks of the process itself, and reads the wire once for all of them: one
+subscription per topic of the clocks of other processes (none when every clock is
+here), one watch on their liveliness, one ack.  Clocks of one process cannot die apart,
+so they do not watch each other.  Between the passes of its clocks the host also hands
+each one the others' current status (a snapshot costs nothing in process), which is what
+the lockstep protocol asks of the wire only when a peer waits.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Sequence
+
+import rclpy
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+from std_msgs.msg import Header, Int64, Int64MultiArray
+
+from huygens_ros.errors import ForeignMessageError, ParameterError
+from huygens_ros.nodes.clock import ClockNode, Placement
+from huygens_ros.nodes.common import flush_publishers, run_node, spin
+from huygens_ros.nodes.watch import Watcher, foreign, went_back
+from huygens_ros.ros import cdr, convert, qos, topics
+from huygens_ros.sim.lockstep import ClockState, Kick, Status
+
+HOST_PREFIX = "clock_host_"
+
+
+def host_name(clocks: Sequence[str]) -> str:
+    """The host's own node (and process) name: after its first clock."""
+    return HOST_PREFIX + clocks[0].rpartition("_")[2]
+
+
+def parse_args(argv: Sequence[str]) -> tuple[list[str], int]:
+    """The clocks this process hosts and the run's clock processes, from its non-ROS
+    arguments: `[--processes P] clock_3 clock_4 ...` (P: every clock process of the run,
+    this one included; without it every clock not here is taken to run alone)."""
+    rest = list(argv)
+    processes = 0
+    if rest[:1] == ["--processes"]:
+        if len(rest) < 2 or not rest[1].isdigit() or int(rest[1]) < 1:
+            raise ParameterError("clock_host --processes", " ".join(rest[1:2]),
+                                 "an integer >= 1")
+        processes, rest = int(rest[1]), rest[2:]
+    if not rest:
+        raise ParameterError("clock_host arguments", "", "the names of the clocks to host")
+    for name in rest:
+        prefix, _, num = name.rpartition("_")
+        if prefix != "clock" or not num.isdigit() or int(num) < 1:
+            raise ParameterError("clock_host argument", name, "clock_1, clock_2, ...")
+    if len(set(rest)) != len(rest):
+        raise ParameterError("clock_host arguments", " ".join(rest), "each clock once")
+    return rest, processes
+
+
+class ClockHost(Node):
+    """The host: its clocks, and the one reader of the wire for all of them."""
+
+    def __init__(self, clocks: Sequence[str], *, processes: int) -> None:
+        super().__init__(host_name(clocks))
+        self.clocks: list[ClockNode] = []
+        try:
+            placement = Placement(hosted=True, processes=processes, local=len(clocks))
+            for name in clocks:
+                self.clocks.append(ClockNode(name, placement=placement))
+        except BaseException:
+            for c in self.clocks:
+                c.destroy_node()
+            raise
+        first = self.clocks[0]
+        self.names = first.names
+        n = len(self.names)
+        if any(c.me >= n for c in self.clocks):
+            raise ParameterError("clock_host arguments", " ".join(clocks), f"clocks of {n}")
+        self.here = {c.me: c for c in self.clocks}
+        for c in self.clocks:
+            for j in self.here:
+                c.proc.local[j] = True
+        self.quiet = first.quiet
+        self.startup_timeout = first.startup_timeout
+        self.last_stamp = [-1] * n
+        self.refused: str | None = None
+        self.callbacks = 0
+        # The latest state of each clock here, and which of them each has been handed.
+        self._latest: dict[int, Status] = {}
+        self._given: dict[tuple[int, int], Status] = {}
+        self._touched: set[int] = set()
+        self._stale: set[int] = set()  # clocks whose latest state misses impacts they heard
+        self._worked_at = -1
+        self.remote = [j for j in range(n) if j not in self.here]
+        self.watcher = Watcher(self, self.names, me=None, lease=first.lease,
+                               loss_timeout=first.loss_timeout, done=self._peer_done,
+                               spoke=self._peer_spoke)
+        data, status = qos.data_qos(), qos.status_qos(first.lease)
+        if self.remote:
+            self.create_subscription(Header, topics.IMPACTS, self.on_impact, data, raw=True)
+        for j in self.remote:
+            self.create_subscription(
+                Int64MultiArray, topics.lockstep(self.names[j]), self._status_cb(j), status,
+                raw=True, event_callbacks=SubscriptionEventCallbacks(
+                    liveliness=self.watcher.liveliness(j)))
+        if first.with_analyzer:
+            self.create_subscription(Int64, topics.ACK, self.on_ack, qos.latched_qos())
+
+    # -- the wire, read once for every clock here ----------------------------------------
+    def on_impact(self, raw: bytes) -> None:
+        self.callbacks += 1
+        name, stamp = cdr.parse_header(raw)
+        if name not in self.names:
+            self._refuse(f"frame_id '{name}' is not a clock of this run")
+            return
+        j = self.names.index(name)
+        if j in self.here:
+            return  # ours: handed over in process already
+        if stamp < self.last_stamp[j]:
+            self._refuse(went_back(name, stamp, self.last_stamp[j]))
+            return
+        self.last_stamp[j] = stamp
+        if self.clocks[0].proc.gone[j]:
+            self.watcher.alive(j, "an impact of it arrived after the loss")
+        for c in self.clocks:
+            c.proc.on_impact(j, stamp)
+        self._stale.update(self.here)
+
+    def _refuse(self, what: str) -> None:
+        if self.refused is None:
+            self.refused = foreign(self, topics.IMPACTS, what)
+
+    def _status_cb(self, j: int):  # noqa: ANN202
+        n = len(self.names)
+
+        def cb(raw: bytes) -> None:
+            self.callbacks += 1
+            if self.clocks[0].proc.gone[j]:
+                self.watcher.alive(j, "a status of it arrived after the loss")
+            s = cdr.parse_status(raw, n)
+            for c in self.clocks:
+                c.proc.on_status(s)
+
+        return cb
+
+    def on_ack(self, msg: Int64) -> None:
+        self.callbacks += 1
+        for c in self.clocks:
+            c.ack = msg.data / 1e9
+
+    def _peer_done(self, j: int) -> bool:
+        s = self.clocks[0].proc.status[j]
+        return s is not None and s.state == ClockState.DONE
+
+    def _peer_spoke(self, j: int) -> bool:
+        return self.clocks[0].proc.status[j] is not None
+
+    def watch_peers(self, executor) -> None:  # noqa: ANN001
+        """As a lone clock does (see peers), once for all of them."""
+        def drain() -> None:
+            for _ in range(100000):
+                before = self.callbacks
+                executor.spin_once(timeout_sec=0.0)
+                if self.callbacks == before:
+                    return
+
+        for v in self.watcher.check(drain):
+            t = self.clocks[0].proc.pendulum.t
+            self.get_logger().warning(f"lost {v.why} at t = {t:.3f} s: running on without it")
+            for c in self.clocks:
+                c.proc.on_lost(v.peer)
+
+    # -- in process ------------------------------------------------------------------------
+    def _hand_over(self, sender: ClockNode, kicks: list[Kick]) -> None:
+        """Its kicks to every other clock here, and its state to whichever it changed for."""
+        me = sender.me
+        if kicks:
+            for c in self.clocks:
+                if c is not sender:
+                    for k in kicks:
+                        c.proc.on_impact(me, k.stamp)
+                    self._touched.add(c.me)
+                    self._stale.add(c.me)
+        self._snapshot(sender)
+
+    def _snapshot(self, sender: ClockNode) -> None:
+        me = sender.me
+        self._stale.discard(me)
+        state = sender.proc.make_status()
+        if state != self._latest.get(me):
+            self._latest[me] = state
+            # Only a clock that stopped for this one's word can move on it: its check
+            # reads nothing else that changed (the quiet rule covers the rest).
+            self._touched.update(c.me for c in self.clocks
+                                 if c.proc.waiting_on == me and c is not sender)
+
+    def _catch_up(self, c: ClockNode) -> None:
+        """Hand `c` the present state of every other clock here that it has not had: a
+        snapshot is what a status on the wire would carry, at no cost in process."""
+        for j in list(self._stale):
+            if j != c.me:
+                self._snapshot(self.here[j])  # it has heard impacts since its last one
+        for j, state in self._latest.items():
+            if j != c.me and self._given.get((c.me, j)) is not state:
+                c.proc.on_status(state)
+                self._given[(c.me, j)] = state
+
+    def work(self, wall_start: float, *, quiet: bool) -> None:
+        """Step the clocks until none can move without word from outside the process.
+
+        Only a clock that something new has reached is stepped again: its own inputs, or
+        the state of a clock here.  `quiet`: nothing came from the wire for a while."""
+        if quiet or self.callbacks != self._worked_at:
+            self._touched.update(self.here)  # the wire (or the quiet rule) reached them all
+        self._worked_at = self.callbacks
+        while self._touched:
+            for j in sorted(self._touched):
+                self._touched.discard(j)
+                c = self.here[j]
+                if c.proc.done:
+                    continue
+                self._catch_up(c)
+                kicks, _status = c.work(c.horizon(wall_start), quiet=quiet)
+                self._hand_over(c, kicks)
+            quiet = False
+
+    @property
+    def done(self) -> bool:
+        return all(c.proc.done for c in self.clocks)
+
+    def listeners_ready(self) -> bool:
+        return all(c.listeners_ready() for c in self.clocks)
+
+    def on_shutdown(self) -> None:
+        pubs = [p for c in self.clocks
+                for p in (c.pub_impact, c.pub_status, c.pub_motion, c.pub_clock)]
+        flush_publishers(pubs)
+        for c in self.clocks:
+            c.destroy_node()
+        self.clocks.clear()
+
+
+def loop(host: ClockHost, executor) -> int:  # noqa: ANN001
+    for c in host.clocks:
+        executor.add_node(c)  # their parameter services answer as a lone clock's do
+    deadline = time.monotonic() + host.startup_timeout
+    log = host.get_logger()
+    while not host.listeners_ready():
+        spin(executor, host, 0.01)
+        if time.monotonic() > deadline:
+            log.error("listeners did not appear: " + ", ".join(
+                f"{p.topic_name} has {p.get_subscription_count()}/{k}"
+                for c in host.clocks for p, k in c.expected.items()
+                if p.get_subscription_count() < k))
+            return 3
+    for c in host.clocks:
+        c.pub_status.publish(convert.status_msg(c.proc.make_status()))
+        host._hand_over(c, [])
+    for c in host.clocks:
+        host._catch_up(c)
+    while not all(c.proc.ready for c in host.clocks):
+        spin(executor, host, 0.01)
+        if time.monotonic() > deadline:
+            proc = host.clocks[0].proc
+            missing = [host.names[j] for j in host.remote if proc.status[j] is None]
+            log.error(f"peers never spoke: {', '.join(missing)}")
+            return 3
+    wall_start = time.monotonic()
+    log.info(f"{', '.join(host.names[c.me] for c in host.clocks)} running")
+    for c in host.clocks:
+        c.get_logger().info(f"{host.names[c.me]} running: omega = {c.params.omega:.6g} rad/s")
+    paced = host.clocks[0].rate > 0.0
+    quiet = False
+    while not host.done:
+        before = host.callbacks
+        host.watch_peers(executor)
+        if host.refused is not None:
+            raise ForeignMessageError(host.refused)
+        host.work(wall_start, quiet=quiet)
+        if host.done:
+            break
+        spin(executor, host, host.quiet if not quiet or paced else 0.05)
+        quiet = host.callbacks == before
+    return 0
+
+
+def main() -> None:
+    try:
+        names, processes = parse_args(rclpy.utilities.remove_ros_args(sys.argv)[1:])
+    except ParameterError as e:
+        print(f"[clock_host] error: {e}", file=sys.stderr)
+        sys.exit(2)
+    run_node(lambda: ClockHost(names, processes=processes), loop)
+
+
+if __name__ == "__main__":
+    main()
