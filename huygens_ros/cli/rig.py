@@ -23,6 +23,7 @@ from huygens_ros.cli.processes import Processes, describe
 from huygens_ros.errors import ConfigError, HuygensError, ParameterError
 from huygens_ros.ros import clock_setup, config, parameters
 from huygens_ros.ros.env import VALID_DOMAINS, VALID_TEXT, DomainLease, ros_defaults
+from huygens_ros.ros.topics import DEPTH
 from huygens_ros.sim import theory
 from huygens_ros.sim.params import ClockParams
 
@@ -122,12 +123,14 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict[s
     reference = cores[names[0]].period
     _check_periods(args.periods, reference)
     nodes: dict[str, dict[str, object]] = {}
+    cap = in_flight_lead(args.clocks, reference)
     for n, values in clocks.items():
         nodes[n] = {
             **_typed(values, config.CLOCK_PARAMS), "clocks": args.clocks,
             "periods": args.periods, "reference_period": reference, "rate": args.rate,
             "with_photogate": True, "with_analyzer": True,
         }
+        _cap_lead(nodes[n], cap)
     gate = config.node_params(cfg, "photogate")
     if args.seed is not None:
         gate["seed"] = args.seed
@@ -138,6 +141,7 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict[s
     analyzer = _typed(config.node_params(cfg, "analyzer"), config.ANALYZER_PARAMS)
     with _culprit("analyzer"):
         parameters.check(parameters.ANALYZER, analyzer)
+    _cap_lead(analyzer, cap)
     run_info = {
         "huygens_ros_version": __version__, "clocks": args.clocks, "periods": args.periods,
         "config": {**nodes, "analyzer": analyzer},
@@ -151,6 +155,24 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict[s
         "predictions": json.dumps(run_info["predictions"]),
     }
     return nodes, run_info
+
+
+def in_flight_lead(clocks: int, period: float) -> float:
+    """The longest flow lead (s) that keeps every reader's queue from overflowing.
+
+    Up to 5/4 of the lead is in flight (acks come every quarter of it), and the impacts'
+    and crossings' readers each take every clock's messages in one queue of DEPTH: with
+    many clocks the lead must shrink, or a reliable reader that keeps the last DEPTH
+    would drop the oldest.  A fifth of the queue is kept in hand.
+    """
+    return 0.8 * DEPTH * period / (1.25 * clocks)
+
+
+def _cap_lead(values: dict[str, object], cap: float) -> None:
+    lead = values.get("flow_lead", parameters.FLOW_LEAD.default)
+    assert isinstance(lead, float | int)
+    if lead > cap:
+        values["flow_lead"] = cap
 
 
 @contextlib.contextmanager

@@ -192,6 +192,8 @@ class ClockProcess:
         self._version = 0  # counts what changes the bounds (see _changed)
         self._cached = -1
         self._bounds: list[float | None] = []
+        self._least_bound: float | None = None
+        self._end_floor: float | None = None
         self._implicits: list[float | None] = []
         self._limit: float | None = None
         # Whose word the last step stopped for (-1: none, or only the horizon or the run's
@@ -322,6 +324,24 @@ class ClockProcess:
         self._bounds = [None] * self.n
         self._implicits = [None] * self.n
         self._limit = None
+        self._least_bound = None
+        self._end_floor = None
+
+    def _least(self) -> float:
+        """The earliest of the peers' words: an event before it needs no more checks."""
+        if self._least_bound is None:
+            self._least_bound = min(
+                (self._bound_now(j) for j in range(self.n) if j != self.i), default=INF)
+        return self._least_bound
+
+    def _least_end(self) -> float:
+        """The earliest arrival at clock 0 by the others' words (see _before_the_end)."""
+        if self._end_floor is None:
+            delay, to_0 = self.delay, self.wall_delay[0] if self.wall_delay is not None else None
+            self._end_floor = min(
+                (self._bound_now(m) - delay[m] + (to_0[m] if to_0 is not None else 0.0)
+                 for m in range(1, self.n) if m != self.i), default=INF)
+        return self._end_floor
 
     def _bound_now(self, j: int) -> float:
         got = self._bounds[j]
@@ -342,6 +362,8 @@ class ClockProcess:
             # late, so never go past it undelayed.
             if not self._before_the_end(t):
                 return False
+        if t < self._least():
+            return True  # every peer's word is later than t
         # Every clock counts, coupled to me or not: it can knock one that knocks me.
         for j in range(self.n):
             if j != self.i:
@@ -380,6 +402,8 @@ class ClockProcess:
         if self.status[0] is None or t > self._end_limit():
             self.waiting_on = 0
             return False
+        if t <= self._least_end():
+            return True  # every clock's word alone is late enough
         for m in range(1, self.n):
             if m == self.i:
                 continue
