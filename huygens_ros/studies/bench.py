@@ -170,11 +170,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--round-trips", type=cli_args.integer(1), default=5000)
     ap.add_argument("--config", default=None,
                     help="parameter file (default: the installed paper_fig6_stop.yaml)")
+    ap.add_argument("--clocks", type=cli_args.integer(2, 32), nargs="+", default=None,
+                    help="many clocks: each N in step and spread, beside its message floor")
+    ap.add_argument("--per-process", type=cli_args.integer(1, 32), default=None,
+                    help="with --clocks: clocks per process (default: all in one)")
+    ap.add_argument("--wall", choices=["in-step", "spread", "both"], default="both")
     args = ap.parse_args(argv)
     if args.what == "_pong":
         _pong()
         return 0
     ros_defaults()
+    if args.clocks:
+        from huygens_ros.studies import bench_graph
+
+        walls = list(bench_graph.WALLS) if args.wall == "both" else [args.wall]
+        periods = args.periods if "--periods" in argv else 1000
+        return bench_graph.main(clocks=args.clocks, per_process=args.per_process,
+                                walls=walls, periods=periods, cfg=args.config)
     if args.config is None:
         args.config = paper_config()
     print(f"config: {args.config or 'defaults (identical clocks kicking in step)'}")
