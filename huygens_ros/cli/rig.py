@@ -38,7 +38,7 @@ class UsageError(HuygensError):
 
 # Each clock is a node; alone in its process (the default) it is an rclpy participant of
 # its own (~80 MB, ~0.5 s to start) and a period costs N^2 messages between the clocks.
-# `--per-process K` hosts K clocks per process (composition, nodes/composed.py): their
+# `--per-process K` hosts K clocks per process (composition, nodes/clock_host.py): their
 # messages to each other stay in the process.  32 clocks run on two cores either way.
 MAX_CLOCKS = 32
 INT64_MAX = 2**63 - 1
@@ -396,7 +396,7 @@ def clock_processes(names: list[str], per_process: int) -> dict[str, list[str]]:
 
 
 def host_name(clocks: list[str]) -> str:
-    """What a host of several clocks names its own node (nodes/composed.py, which imports
+    """What a host of several clocks names its own node (nodes/clock_host.py, which imports
     rclpy and so is not imported here): clock_host_<its first clock's number>."""
     return "clock_host_" + clocks[0].rpartition("_")[2]
 

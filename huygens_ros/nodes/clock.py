@@ -30,7 +30,7 @@ from huygens_ros.sim.pendulum import INF
 @dataclass(frozen=True)
 class Placement:
     """Where a clock's peers run.  Alone (its own process), it reads the wire itself; in a
-    host (composition, nodes/composed.py) the host reads it once for all its clocks and
+    host (composition, nodes/clock_host.py) the host reads it once for all its clocks and
     hands each the others' messages in process."""
 
     hosted: bool = False

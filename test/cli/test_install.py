@@ -12,7 +12,7 @@ from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 from huygens_ros.cli import processes
 from huygens_ros.errors import HuygensError
 
-EXECUTABLES = ["clock", "photogate", "analyzer", "player"]
+EXECUTABLES = ["clock", "clock_host", "photogate", "analyzer", "player"]
 
 
 @pytest.fixture

@@ -136,3 +136,14 @@ def test_the_host_key_override_is_for_tests(monkeypatch: pytest.MonkeyPatch) -> 
     assert real.count("/") == 2  # boot id / net ns / pid ns
     monkeypatch.setenv("HUYGENS_HOST_KEY", "elsewhere")
     assert host_key() == "elsewhere" != real
+
+
+def test_a_lapse_before_the_peer_spoke_is_no_suspicion() -> None:
+    """While many processes start on few cores, leases lapse for want of CPU: a peer not
+    yet heard from is not yet in the run, so its lapse is no stall (nor, later, a loss)."""
+    w = watch({})
+    w.lapsed(1, 0.0, spoke=False)
+    assert w.state[1] == ALIVE
+    assert all(v.kind != "lost" for v in checks(w, 0.0, 30.0))
+    w.lapsed(1, 31.0, spoke=True)  # once it has spoken, a lapse counts as before
+    assert w.state[1] == SUSPECT

@@ -1,0 +1,55 @@
+"""`--per-process K`: which clocks share a process, and what a host is told."""
+
+from __future__ import annotations
+
+import pytest
+
+from huygens_ros.cli import rig
+from huygens_ros.errors import ParameterError
+
+NAMES = [f"clock_{k + 1}" for k in range(10)]
+
+
+def test_clocks_are_grouped_k_at_a_time_in_order() -> None:
+    hosts = rig.clock_processes(NAMES, 4)
+    assert hosts == {"clock_host_1": NAMES[0:4], "clock_host_5": NAMES[4:8],
+                     "clock_host_9": NAMES[8:10]}
+    assert rig.clock_processes(NAMES, 1) == {n: [n] for n in NAMES}
+    # A group of one is a lone clock's process, named for it.
+    assert rig.clock_processes(NAMES, 3)["clock_10"] == ["clock_10"]
+
+
+def test_the_launcher_names_a_host_as_the_host_names_itself() -> None:
+    from huygens_ros.nodes import clock_host as composed
+
+    for group in rig.clock_processes(NAMES, 4).values():
+        assert rig.host_name(group) == composed.host_name(group)
+
+
+def test_a_host_refuses_bad_arguments_in_one_line() -> None:
+    from huygens_ros.nodes.clock_host import parse_args
+
+    assert parse_args(["--processes", "3", "clock_1", "clock_2"]) == (["clock_1", "clock_2"], 3)
+    assert parse_args(["clock_4"]) == (["clock_4"], 0)
+    for bad in ([], ["--processes"], ["--processes", "0", "clock_1"], ["clock_0"],
+                ["clock_1", "clock_1"], ["photogate"]):
+        with pytest.raises(ParameterError):
+            parse_args(bad)
+
+
+def test_many_clocks_shrink_the_flow_lead_to_what_the_queues_hold() -> None:
+    period = 1.4
+    assert rig.in_flight_lead(2, period) > 100.0  # the default stands
+    lead = rig.in_flight_lead(32, period)
+    # 5/4 of the lead in flight, every clock's impacts in one reader's queue of DEPTH.
+    assert 1.25 * lead * 32 / period <= 0.8 * rig.DEPTH + 1e-9
+    args = rig.parser().parse_args(["run", "--clocks", "32", "--per-process", "32"])
+    nodes, _ = rig.plan(args)
+    assert nodes["clock_7"]["flow_lead"] == nodes["analyzer"]["flow_lead"] < 100.0
+
+
+def test_the_clock_cap_is_32() -> None:
+    with pytest.raises(SystemExit):
+        rig.parser().parse_args(["run", "--clocks", "33"])
+    args = rig.parser().parse_args(["run", "--clocks", "32"])
+    assert args.clocks == 32 and args.per_process == 1
