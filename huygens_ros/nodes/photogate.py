@@ -72,6 +72,8 @@ class PhotogateNode(Node):
                 qos.status_qos(lease), raw=True, event_callbacks=events)
         self.done = False
         self._next_report = 0.0
+        self._last_report = 0.0
+        self._reported_mark = -math.inf
 
     def _motion_cb(self, k: int):  # noqa: ANN202
         def cb(msg: Float64MultiArray) -> None:
@@ -126,10 +128,15 @@ class PhotogateNode(Node):
         """Every clock has finished (or died) and all its motion has been seen."""
         return self.clocks.finished() and not self._queue
 
+    def moved(self) -> bool:
+        """The mark has moved on since the last report."""
+        return self.clocks.watermark(until_motion=True) > self._reported_mark
+
     def report(self, final: bool = False) -> None:
         """Progress for the analyzer's flow control: sim time fully processed, crossings."""
         # A stopped clock still counts until its last announced motion is processed.
         mark = self.clocks.watermark(until_motion=True)
+        self._reported_mark = mark
         state = ClockState.DONE if final else ClockState.RUNNING
         self.pub_status.publish(convert.gate_status_msg(
             GateStatus(state, self.crossings, convert.ns_ceil(mark), tuple(self.sent))))
@@ -141,8 +148,11 @@ def loop(node: PhotogateNode, executor) -> int:  # noqa: ANN001
         node.watch_peers(executor)
         node.flush()
         now = time.monotonic()
-        if now >= node._next_report:
+        # The analyzer's acks follow this progress, and the clocks the acks: a new mark
+        # goes out at once (at most every 5 ms), else ~20 times a second.
+        if now >= node._next_report or (now >= node._last_report + 0.005 and node.moved()):
             node.report()
+            node._last_report = now
             node._next_report = now + 0.05
     node.flush()
     node.report(final=True)
