@@ -89,8 +89,10 @@ class ClockHost(Node):
         self.refused: str | None = None
         self.callbacks = 0
         # The latest state of each clock here, and which of them each has been handed.
-        self._latest: dict[int, Status] = {}
-        self._given: dict[tuple[int, int], Status] = {}
+        self._local = sorted(self.here)
+        self._latest: list[Status | None] = [None] * n
+        self._given: dict[int, list[Status | None]] = {j: [None] * n for j in self.here}
+        self._waiters: dict[int, set[int]] = {}  # clock here -> the clocks waiting on it
         self._touched: set[int] = set()
         self._stale: set[int] = set()  # clocks whose latest state misses impacts they heard
         self._worked_at = -1
@@ -190,23 +192,36 @@ class ClockHost(Node):
         me = sender.me
         self._stale.discard(me)
         state = sender.proc.make_status()
-        if state != self._latest.get(me):
+        if state != self._latest[me]:
             self._latest[me] = state
             # Only a clock that stopped for this one's word can move on it: its check
             # reads nothing else that changed (the quiet rule covers the rest).
-            self._touched.update(c.me for c in self.clocks
-                                 if c.proc.waiting_on == me and c is not sender)
+            waiting = self._waiters.pop(me, None)
+            if waiting:
+                self._touched.update(waiting)
 
     def _catch_up(self, c: ClockNode) -> None:
         """Hand `c` the present state of every other clock here that it has not had: a
         snapshot is what a status on the wire would carry, at no cost in process."""
-        for j in list(self._stale):
-            if j != c.me:
-                self._snapshot(self.here[j])  # it has heard impacts since its last one
-        for j, state in self._latest.items():
-            if j != c.me and self._given.get((c.me, j)) is not state:
-                c.proc.on_status(state)
-                self._given[(c.me, j)] = state
+        me = c.me
+        if self._stale:
+            for j in list(self._stale):
+                if j != me:
+                    self._snapshot(self.here[j])  # it has heard impacts since its last one
+        given, latest, on_status = self._given[me], self._latest, c.proc.on_status
+        for j in self._local:
+            state = latest[j]
+            if j != me and given[j] is not state and state is not None:
+                on_status(state)
+                given[j] = state
+
+    def _step(self, c: ClockNode, wall_start: float, quiet: bool) -> None:
+        self._catch_up(c)
+        kicks, _status = c.work(c.horizon(wall_start), quiet=quiet)
+        self._hand_over(c, kicks)
+        w = c.proc.waiting_on
+        if w in self.here:
+            self._waiters.setdefault(w, set()).add(c.me)
 
     def work(self, wall_start: float, *, quiet: bool) -> None:
         """Step the clocks until none can move without word from outside the process.
@@ -222,9 +237,7 @@ class ClockHost(Node):
                 c = self.here[j]
                 if c.proc.done:
                     continue
-                self._catch_up(c)
-                kicks, _status = c.work(c.horizon(wall_start), quiet=quiet)
-                self._hand_over(c, kicks)
+                self._step(c, wall_start, quiet)
             quiet = False
 
     @property
