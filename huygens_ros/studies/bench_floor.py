@@ -75,16 +75,16 @@ def _period(info: dict[str, Any]) -> float:
 
 
 class Spread:
-    """Sends `rate` a step, on average, as evenly as whole messages allow."""
+    """`total` messages over `steps` steps, as evenly as whole messages allow (exactly
+    `total` once every step is taken)."""
 
-    def __init__(self, rate: float) -> None:
-        self.rate, self.owed = rate, 0.0
+    def __init__(self, total: int, steps: int) -> None:
+        self.total, self.steps, self.step = total, max(1, steps), 0
 
     def take(self) -> int:
-        self.owed += self.rate
-        k = int(self.owed)
-        self.owed -= k
-        return k
+        s = self.step
+        self.step += 1
+        return (s + 1) * self.total // self.steps - s * self.total // self.steps
 
 
 # -- the processes --------------------------------------------------------------------------
@@ -162,9 +162,9 @@ def host(p: Pattern, index: int) -> None:
           and all(x.get_subscription_count() >= 2 for x in motion.values()), 60, "readers")
     msgs = {k: Header(frame_id=names[k]) for k in mine}
     st, mo = {k: _status_msg(p, k) for k in mine}, {k: _motion_msg(p, k) for k in mine}
-    spread_s = {k: Spread(p.per_period.get(topics.lockstep(names[k]), 0.0)) for k in mine}
-    spread_m = {k: Spread(p.per_period.get(topics.motion(names[k]), 0.0)) for k in mine}
-    spread_c = Spread(p.per_period.get(topics.CLOCK, 0.0))
+    spread_s = {k: Spread(p.count(topics.lockstep(names[k])), p.periods) for k in mine}
+    spread_m = {k: Spread(p.count(topics.motion(names[k])), p.periods) for k in mine}
+    spread_c = Spread(p.count(topics.CLOCK), p.periods)
     print(f"FLOOR running {time.time():.6f}", flush=True)
     for period in range(p.periods):
         _wait(ex, lambda at=period: _may_send(at, heard, remote, acked[0], p), 600,  # type: ignore[misc]
@@ -227,10 +227,8 @@ def photogate(p: Pattern) -> None:
     got = [0]
     crossing = [Header(frame_id=n) for n in names]
     gate = Int64MultiArray(data=[0] * (3 + p.clocks))
-    spread_x = Spread(p.per_period.get(topics.CROSSINGS, 0.0) / max(
-        1e-9, sum(p.per_period.get(topics.motion(n), 0.0) for n in names)))
-    spread_g = Spread(p.per_period.get(topics.PHOTOGATE_STATUS, 0.0) / max(
-        1e-9, sum(p.per_period.get(topics.motion(n), 0.0) for n in names)))
+    spread_x = Spread(p.count(topics.CROSSINGS), total)
+    spread_g = Spread(p.count(topics.PHOTOGATE_STATUS), total)
 
     def on_motion(k: int) -> Callable[[Any], None]:
         def cb(msg: Any) -> None:
@@ -296,8 +294,10 @@ def analyzer(p: Pattern) -> None:
              last=True)
     # What the analyzer writes of its own per period (outputs), serialised as it does.
     outputs = [t for t in p.per_period if t.startswith("/analyzer/") and t != topics.ACK]
-    out_spread = {t: Spread(p.per_period[t]) for t in outputs}
-    want = {t: p.count(t) for t in (topics.IMPACTS, topics.CROSSINGS)}
+    out_spread = {t: Spread(p.count(t), p.periods) for t in outputs}
+    # One impact per clock and period is what the hosts send (the run's own count may
+    # differ by a kick or two at the end, where clock_1's last kick cuts the others).
+    want = {topics.IMPACTS: p.clocks * p.periods, topics.CROSSINGS: p.count(topics.CROSSINGS)}
     want |= {topics.motion(n): p.count(topics.motion(n)) for n in names}
     per_motion = p.periods / max(1, min(want[topics.motion(n)] for n in names))
     ex = make_executor()
@@ -341,7 +341,7 @@ def run_floor(p: Pattern, *, domain: int, env: dict[str, str]) -> float:
     outs = []
     try:
         for proc in procs:
-            out, _ = proc.communicate(timeout=1800)
+            out, _ = proc.communicate(timeout=900)
             if proc.returncode != 0:
                 raise RuntimeError(f"floor process failed ({proc.returncode})")
             outs.append(out)
