@@ -180,12 +180,17 @@ class ClockHost(Node):
         """Its kicks to every other clock here, and its state to whichever it changed for."""
         me = sender.me
         if kicks:
+            first = kicks[0].stamp / 1e9
             for c in self.clocks:
                 if c is not sender:
+                    proc = c.proc
                     for k in kicks:
-                        c.proc.on_impact(me, k.stamp)
-                    self._touched.add(c.me)
+                        proc.on_impact(me, k.stamp)
                     self._stale.add(c.me)
+                    # A clock stopped for another's word moves on this knock only if it
+                    # comes before the event it stopped at.
+                    if proc.waiting_on < 0 or first + proc.delay[me] <= proc.waiting_at:
+                        self._touched.add(c.me)
         self._snapshot(sender)
 
     def _snapshot(self, sender: ClockNode) -> None:

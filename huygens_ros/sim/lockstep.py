@@ -197,8 +197,10 @@ class ClockProcess:
         self._implicits: list[float | None] = []
         self._limit: float | None = None
         # Whose word the last step stopped for (-1: none, or only the horizon or the run's
-        # end): a host of several clocks steps this one again when that clock moves.
+        # end), and at which event: a host of several clocks steps this one again when
+        # that clock moves, or when a knock comes before that event.
         self.waiting_on = -1
+        self.waiting_at = INF
 
     # -- what arrives ----------------------------------------------------------------------
     def on_impact(self, sender: int, stamp: int) -> None:
@@ -218,7 +220,7 @@ class ClockProcess:
     def on_status(self, status: Status) -> None:
         if status.index == self.i or self.gone[status.index]:
             return
-        self._changed()
+        self._changed_word(status.index)
         self.status[status.index] = status
         if status.index == 0 and status.end is not None and self.end is None:
             self.end = status.end
@@ -316,6 +318,16 @@ class ClockProcess:
     # two of those (every `_changed`) the bounds are the same, so they are drawn once.
     def _changed(self) -> None:
         self._version += 1
+
+    def _changed_word(self, j: int) -> None:
+        """Only j's status changed: only what is drawn from it is drawn again."""
+        if self._cached != self._version:
+            return  # everything is drawn again anyway
+        self._bounds[j] = None
+        self._implicits[j] = None  # its lookahead
+        self._least_bound = self._end_floor = None
+        if j == 0:
+            self._limit = None
 
     def _refresh(self) -> None:
         if self._cached == self._version:
@@ -450,7 +462,10 @@ class ClockProcess:
             if end is not None and t > end:
                 self._finish(end, motion)
                 break
-            if t == INF or t > self.horizon or not self._safe(t, is_kick, sender):
+            if t == INF or t > self.horizon:
+                break
+            if not self._safe(t, is_kick, sender):
+                self.waiting_at = t
                 break
             if is_kick:
                 self._record(t)

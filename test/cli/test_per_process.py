@@ -6,6 +6,7 @@ import pytest
 
 from huygens_ros.cli import rig
 from huygens_ros.errors import ParameterError
+from huygens_ros.ros.topics import DEPTH
 
 NAMES = [f"clock_{k + 1}" for k in range(10)]
 
@@ -42,10 +43,11 @@ def test_many_clocks_shrink_the_flow_lead_to_what_the_queues_hold() -> None:
     assert rig.in_flight_lead(2, period) > 100.0  # the default stands
     lead = rig.in_flight_lead(32, period)
     # 5/4 of the lead in flight, every clock's impacts in one reader's queue of DEPTH.
-    assert 1.25 * lead * 32 / period <= 0.8 * rig.DEPTH + 1e-9
+    assert 1.25 * lead * 32 / period <= 0.8 * DEPTH + 1e-9
     args = rig.parser().parse_args(["run", "--clocks", "32", "--per-process", "32"])
     nodes, _ = rig.plan(args)
-    assert nodes["clock_7"]["flow_lead"] == nodes["analyzer"]["flow_lead"] < 100.0
+    lead_7, lead_a = nodes["clock_7"]["flow_lead"], nodes["analyzer"]["flow_lead"]
+    assert isinstance(lead_7, float) and lead_7 == lead_a and lead_7 < 100.0
 
 
 def test_the_clock_cap_is_32() -> None:

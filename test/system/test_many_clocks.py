@@ -57,8 +57,9 @@ def test_sixteen_lone_clocks_start_without_a_false_loss(
 
 def test_the_exactness_check_can_fail(tmp_path: Path) -> None:
     """What the tests above rely on tells a run from another one."""
-    info = {"clocks": 2, "periods": 30, "config": {
-        "clock_1": {"clocks": 2, "periods": 30}, "clock_2": {"clocks": 2, "periods": 30}}}
+    sections: dict[str, dict[str, object]] = {
+        "clock_1": {"clocks": 2, "periods": 30}, "clock_2": {"clocks": 2, "periods": 30}}
+    info = {"clocks": 2, "periods": 30, "config": sections}
     a = core_impacts(info)
-    info["config"]["clock_2"]["omega"] = 4.5
+    sections["clock_2"]["omega"] = 4.5
     assert core_impacts(info) != a and len(a["clock_1"]) == 30
