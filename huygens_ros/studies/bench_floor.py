@@ -307,11 +307,20 @@ def analyzer(p: Pattern) -> None:
 
     acked = -p.lead_periods
     seen_periods = 0
+    idle_since = time.monotonic()
     while any(counts.get(t, 0) < c for t, c in want.items()):
         got = taps.take()
         if not got:
             ex.spin_once(timeout_sec=0.0)
             taps.wait(0.005)
+            if time.monotonic() - idle_since > 10.0 and node.count_publishers(
+                    topics.IMPACTS) == 0:
+                short = {t: (counts.get(t, 0), c) for t, c in want.items()
+                         if counts.get(t, 0) < c}
+                print(f"FLOOR short {json.dumps(short)}", flush=True)
+                raise SystemExit(1)
+        else:
+            idle_since = time.monotonic()
         now = int(min(motion_done) * per_motion)
         for _ in range(now - seen_periods):
             for t in outputs:
@@ -343,7 +352,9 @@ def run_floor(p: Pattern, *, domain: int, env: dict[str, str]) -> float:
         for proc in procs:
             out, _ = proc.communicate(timeout=900)
             if proc.returncode != 0:
-                raise RuntimeError(f"floor process failed ({proc.returncode})")
+                short = [line for line in out.splitlines() if line.startswith("FLOOR short")]
+                raise RuntimeError(f"floor process failed ({proc.returncode}) "
+                                   + " ".join(short))
             outs.append(out)
     finally:
         for proc in procs:

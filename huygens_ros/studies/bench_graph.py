@@ -119,7 +119,11 @@ def measure(*, clocks: int, per_process: int, wall: str, periods: int,
         pattern = bench_floor.pattern_of(bag, hosts=hosts, lead=lead, record=True, tmp=tmp)
         with DomainLease() as lease:
             env = {**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id)}
-            floor = bench_floor.run_floor(pattern, domain=lease.domain_id, env=env)
+            try:
+                floor = bench_floor.run_floor(pattern, domain=lease.domain_id, env=env)
+            except RuntimeError as e:
+                print(f"floor of {clocks} clocks ({wall}) not measured: {e}", flush=True)
+                floor = math.nan
     return Result(clocks, k, wall, periods, seconds, period, floor, exact)
 
 
