@@ -29,6 +29,7 @@ from huygens_ros.ros.env import (
     leaves_host,
     ros_defaults,
 )
+from huygens_ros.ros.topics import DEPTH
 from huygens_ros.sim import theory
 from huygens_ros.sim.params import ClockParams
 
@@ -41,15 +42,15 @@ class UsageError(HuygensError):
     """Bad command-line arguments (exit code 2)."""
 
 
-# Every clock is a process of its own (an rclpy participant, ~80 MB, ~0.5 s to start) and
-# each of its kicks waits on a status from every other clock, so a period costs N^2
-# messages.  On the two-core machines this project targets, 12 clocks still run (slower
-# than 2 by about 20 times) and 16 made no progress at all: the launcher refuses more
-# than 12 rather than start a run that cannot move.
-MAX_CLOCKS = 12
+# Each clock is a node; alone in its process (the default) it is an rclpy participant of
+# its own (~80 MB, ~0.5 s to start) and a period costs N^2 messages between the clocks.
+# `--per-process K` hosts K clocks per process (composition, nodes/clock_host.py): their
+# messages to each other stay in the process.  32 clocks run on two cores either way.
+MAX_CLOCKS = 32
 INT64_MAX = 2**63 - 1
 _count = cli_args.integer(0)
-_clocks = cli_args.integer(2, MAX_CLOCKS, " (each clock is a process; N^2 messages a period)")
+_clocks = cli_args.integer(2, MAX_CLOCKS, " (each clock is a node)")
+_per_process = cli_args.integer(1, MAX_CLOCKS, " (clocks per process)")
 _rate = cli_args.number(0.0, " (0 = as fast as possible)")
 _offset = cli_args.number(0.0, " s")
 
@@ -90,6 +91,8 @@ def parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="start the clocks, photogate and analyzer")
     run.add_argument("--config", type=Path, help="ROS 2 parameter file (sections per node)")
     run.add_argument("--clocks", type=_clocks, default=2, help=f"2..{MAX_CLOCKS}")
+    run.add_argument("--per-process", type=_per_process, default=1, metavar="K",
+                     help="clocks per process (composition; default 1: each its own)")
     run.add_argument("--periods", type=_count, default=1000,
                      help="stop after clock_1 completes N periods (0 = until Ctrl-C)")
     run.add_argument("--record", type=Path, help="record an MCAP bag into this new directory")
@@ -134,12 +137,14 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict[s
     reference = cores[names[0]].period
     _check_periods(args.periods, reference)
     nodes: dict[str, dict[str, object]] = {}
+    cap = in_flight_lead(args.clocks, reference)
     for n, values in clocks.items():
         nodes[n] = {
             **_typed(values, config.CLOCK_PARAMS), "clocks": args.clocks,
             "periods": args.periods, "reference_period": reference, "rate": args.rate,
             "with_photogate": True, "with_analyzer": True,
         }
+        _cap_lead(nodes[n], cap)
     gate = config.node_params(cfg, "photogate")
     if args.seed is not None:
         gate["seed"] = args.seed
@@ -150,6 +155,7 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, dict[str, object]], dict[s
     analyzer = _typed(config.node_params(cfg, "analyzer"), config.ANALYZER_PARAMS)
     with _culprit("analyzer"):
         parameters.check(parameters.ANALYZER, analyzer)
+    _cap_lead(analyzer, cap)
     run_info = {
         "huygens_ros_version": __version__, "clocks": args.clocks, "periods": args.periods,
         "config": {**nodes, "analyzer": analyzer},
@@ -205,6 +211,24 @@ def _check_listen(address: str, port: int) -> None:
     except (OSError, OverflowError) as e:
         raise UsageError(f"--live {port} --live-address {address}: cannot listen there: "
                          f"{getattr(e, 'strerror', None) or e}") from None
+
+
+def in_flight_lead(clocks: int, period: float) -> float:
+    """The longest flow lead (s) that keeps every reader's queue from overflowing.
+
+    Up to 5/4 of the lead is in flight (acks come every quarter of it), and the impacts'
+    and crossings' readers each take every clock's messages in one queue of DEPTH: with
+    many clocks the lead must shrink, or a reliable reader that keeps the last DEPTH
+    would drop the oldest.  A fifth of the queue is kept in hand.
+    """
+    return 0.8 * DEPTH * period / (1.25 * clocks)
+
+
+def _cap_lead(values: dict[str, object], cap: float) -> None:
+    lead = values.get("flow_lead", parameters.FLOW_LEAD.default)
+    assert isinstance(lead, float | int)
+    if lead > cap:
+        values["flow_lead"] = cap
 
 
 @contextlib.contextmanager
@@ -296,7 +320,8 @@ def _say(text: str) -> None:
 
 def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: list[str],
            exes: dict[str, str], roles: Roles, quiet: bool = False,
-           env: dict[str, dict[str, str]] | None = None) -> int:
+           env: dict[str, dict[str, str]] | None = None,
+           host_args: dict[str, list[str]] | None = None) -> int:
     """Start the nodes (in `order`), supervise them all, stop every one cleanly."""
     lease = DomainLease(domain)
     common = ros_defaults(dict(os.environ))
@@ -323,8 +348,10 @@ def launch(nodes: dict[str, dict[str, object]], *, domain: int | None, order: li
                     # Clocks wait on each other every kick; the consumers only need
                     # throughput (flow control bounds their lag), so they yield the cores;
                     # what only shows the run to a person yields to everything.
+                    hosted = (host_args or {}).get(name)
                     procs.start(exes[name], name, params, nice=NICE.get(exes[name], 5),
-                                env=(env or {}).get(name))
+                                env=(env or {}).get(name), args=hosted or (),
+                                rename=hosted is None)
                 if not got:
                     code, why = _supervise(procs, roles, lambda: bool(got))
                 if not got and not why:
@@ -425,25 +452,33 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.summary is not None:
         _check_output("--summary", args.summary, directory=False)
     names = [n for n in nodes if n.startswith("clock_")]
-    exes = {n: "clock" for n in names} | {"photogate": "photogate", "analyzer": "analyzer"}
+    local_clocks = [n for n in names if n in local]
+    if args.nodes is not None and args.per_process > 1:
+        raise UsageError("--per-process with --nodes: not supported (each host's clocks must "
+                         "know every other clock process of the run)")
+    hosts = clock_processes(local_clocks, args.per_process)
+    exes = {p: ("clock" if len(c) == 1 else "clock_host") for p, c in hosts.items()}
+    exes |= {"photogate": "photogate", "analyzer": "analyzer"}
     # The clocks end together (lockstep), the photogate once it has seen them end; only
     # this host's nodes can be seen ending.
-    upstream = {n: tuple(m for m in names if m != n and m in local) for n in names}
-    upstream["photogate"] = tuple(m for m in names if m in local)
-    order = [n for n in ("analyzer", "photogate", *names) if n in local]
+    upstream = {p: tuple(m for m in hosts if m != p) for p in hosts}
+    upstream["photogate"] = tuple(hosts)
+    order = [n for n in ("analyzer", "photogate") if n in local] + list(hosts)
     if "scene" in local:
         # Before the clocks: it hears their motion from the start; it ends after them.
         order.insert(1 if "analyzer" in local else 0, "scene")
         exes["scene"] = "scene"
-        upstream["scene"] = tuple(m for m in names if m in local)
+        upstream["scene"] = tuple(hosts)
     # The hash covers the run's nodes; the live view is this host's viewer, not one of them.
     run = rig_config.RigConfig(rig_config.run_hash(nodes), tuple(nodes)).to_env()
     serving = _live(args, nodes, order, exes)
     # The analyzer ends the run where it runs; elsewhere the run ends with this host's nodes.
     roles = Roles("analyzer" if "analyzer" in local else "", upstream,
                   finite=args.periods > 0, serving=serving)
+    host_args = {p: ["--processes", str(len(hosts)), *c] for p, c in hosts.items() if len(c) > 1}
     return launch(nodes, domain=args.domain_id, order=order, exes=exes, roles=roles,
-                  env={n: {rig_config.ENV: run} for n in local})
+                  env={p: {rig_config.ENV: run} for p in order if p != "live"},
+                  host_args=host_args)
 
 
 def _local_nodes(args: argparse.Namespace, run: list[str]) -> list[str]:
@@ -466,6 +501,19 @@ def _local_nodes(args: argparse.Namespace, run: list[str]) -> list[str]:
         _say("--nodes: discovery stays on this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, "
              "no ROS_STATIC_PEERS): the other hosts' nodes will not be heard")
     return [n for n in run if n in args.nodes]
+
+
+def clock_processes(names: list[str], per_process: int) -> dict[str, list[str]]:
+    """The clock processes of a run: name -> the clocks it runs, K at a time in order (a
+    lone clock's process is named for it; a host of several for its first)."""
+    groups = [names[i:i + per_process] for i in range(0, len(names), per_process)]
+    return {(g[0] if len(g) == 1 else host_name(g)): g for g in groups}
+
+
+def host_name(clocks: list[str]) -> str:
+    """What a host of several clocks names its own node (nodes/clock_host.py, which imports
+    rclpy and so is not imported here): clock_host_<its first clock's number>."""
+    return "clock_host_" + clocks[0].rpartition("_")[2]
 
 
 # -- play -----------------------------------------------------------------------------------

@@ -154,15 +154,20 @@ class ConfigGuard:
 
         from huygens_ros.ros import qos
 
-        me = rig_config.own(node.get_name(), config.digest)
-        self.check = ConfigCheck(me, config.nodes)
+        # A host of several clocks speaks for each of them (its own name is no run node's).
+        names = list(getattr(node, "run_nodes", None) or [node.get_name()])
+        mine = [rig_config.own(name, config.digest) for name in names]
+        self.check = ConfigCheck(mine[0], config.nodes, also=mine[1:])
         self.refused: HuygensError | None = None
-        self.pub = node.create_publisher(String, rig_config.TOPIC, qos.latched_qos())
+        # One latched writer per announcement: each keeps its one for late joiners.
+        self.pubs = [node.create_publisher(String, rig_config.TOPIC, qos.latched_qos())
+                     for _ in mine]
         # Each writer keeps its one announcement for late joiners; the reader must hold
         # every writer's (see roll_call_qos).
         self.sub = node.create_subscription(String, rig_config.TOPIC, self._heard,
                                             qos.roll_call_qos())
-        self.pub.publish(String(data=me.to_json()))
+        for pub, a in zip(self.pubs, mine, strict=True):
+            pub.publish(String(data=a.to_json()))
         self.started = time.monotonic()
 
     def _heard(self, msg) -> None:  # noqa: ANN001
@@ -182,7 +187,8 @@ class ConfigGuard:
             from rclpy.duration import Duration
 
             with contextlib.suppress(Exception):  # a context already shut down
-                self.pub.wait_for_all_acked(timeout=Duration(seconds=2))
+                for pub in self.pubs:
+                    pub.wait_for_all_acked(timeout=Duration(seconds=2))
             raise self.refused
 
     def wait(self, executor, node: Node, timeout: float | None) -> None:  # noqa: ANN001

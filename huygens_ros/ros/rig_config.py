@@ -99,14 +99,17 @@ def own(node: str, digest: str) -> Announcement:
 class ConfigCheck:
     """A node's check of the others' announcements against its own."""
 
-    def __init__(self, me: Announcement, nodes: Iterable[str]) -> None:
+    def __init__(self, me: Announcement, nodes: Iterable[str], *,
+                 also: Iterable[Announcement] = ()) -> None:
+        """`also`: the other nodes of this process (a host of several clocks) beside `me`."""
         self.me = me
+        self.mine = {a.node: a for a in (me, *also)}
         self.nodes = tuple(nodes)
         self.heard: dict[str, Announcement] = {}
 
     def hear(self, a: Announcement) -> None:
         """Take one announcement; a ConfigMismatch names the node and host that differ."""
-        if a == self.me:
+        if self.mine.get(a.node) == a:
             return  # our own, heard back
         if a.node not in self.nodes:
             return  # not a node of this run (a player, an observer): none of our business
@@ -116,7 +119,7 @@ class ConfigCheck:
                 f"{self.me.node} here ({self.me.where}, hash {self.me.digest}): every host "
                 "must run the same version with the same --config, --clocks, --periods, "
                 "--seed and --rate")
-        first = self.me if a.node == self.me.node else self.heard.get(a.node)
+        first = self.mine.get(a.node) or self.heard.get(a.node)
         if first is not None and first != a:
             raise ConfigMismatch(f"{a.node} runs twice: {first.where} and {a.where} (give "
                                  "each node to one host's --nodes only)")
@@ -124,4 +127,4 @@ class ConfigCheck:
 
     def missing(self) -> list[str]:
         """The run's nodes not heard from yet."""
-        return [n for n in self.nodes if n != self.me.node and n not in self.heard]
+        return [n for n in self.nodes if n not in self.mine and n not in self.heard]
