@@ -239,7 +239,7 @@ def loop(node: ClockNode, executor) -> int:  # noqa: ANN001
         spin(executor, node, node.quiet if not quiet or node.rate > 0.0 else 0.05)
         quiet = node.callbacks == before
     # It ran on without a peer that was alive: not the exact model's run (as the analyzer's 4).
-    return 4 if node.watcher.revived() else 0
+    return 4 if node.watcher is not None and node.watcher.revived() else 0
 
 
 def main() -> None:

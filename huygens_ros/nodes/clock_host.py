@@ -303,7 +303,8 @@ def loop(host: ClockHost, executor) -> int:  # noqa: ANN001
             break
         spin(executor, host, host.quiet if not quiet or paced else 0.05)
         quiet = host.callbacks == before
-    return 0
+    # It ran on without a peer that was alive: not the exact model's run (as a clock's 4).
+    return 4 if host.watcher.revived() else 0
 
 
 def main() -> None:
