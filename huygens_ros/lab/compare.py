@@ -17,32 +17,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import shutil
 import signal
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from huygens_ros import __version__
+from huygens_ros.cli import args as cli_args
 from huygens_ros.errors import HuygensError
-from huygens_ros.lab import compare_figures
+from huygens_ros.lab import compare_figures, staging
 from huygens_ros.lab.compare_data import ROWS, CompareError, Side, analyse, load, rows_of
 from huygens_ros.lab.crossings_import import DEFAULT_WINDOW
 
+POSITIVE = cli_args.integer(1)
 PROG = "huygens-rig compare"
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a positive integer")
-    return value
 
 
 def parser() -> argparse.ArgumentParser:
@@ -55,16 +44,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("twin", type=Path, metavar="TWIN", help="the twin's bag (or a log)")
     ap.add_argument("--out", type=Path, required=True, metavar="DIR",
                     help="directory to create (must not exist, or be empty)")
-    ap.add_argument("--window", type=_positive, default=DEFAULT_WINDOW,
+    ap.add_argument("--window", type=POSITIVE, default=DEFAULT_WINDOW,
                     help=f"running-average length of the analysis (default {DEFAULT_WINDOW})")
     return ap
-
-
-def _check_out(out: Path) -> None:
-    if out.is_symlink() or (out.exists() and not out.is_dir()):
-        raise CompareError(f"{out}: exists and is not a directory; not overwriting")
-    if out.is_dir() and any(out.iterdir()):
-        raise CompareError(f"{out}: directory exists and is not empty; not overwriting")
 
 
 def _number(value: float | int | None, digits: int) -> str:
@@ -113,32 +95,16 @@ def _report(sides: dict[str, Side], rows: list[dict[str, Any]], window: int) -> 
 def compare(data: Path, twin: Path, out: Path, *, window: int = DEFAULT_WINDOW,
             ) -> list[dict[str, Any]]:
     """Write DIR; returns the table's rows.  Raises HuygensError for a bad input."""
-    _check_out(out)
+    staging.check_out(out, CompareError)
     sides = {"data": load(data), "twin": load(twin)}
     for side in sides.values():
         analyse(side, window=window)
     rows = table({role: rows_of(s) for role, s in sides.items()})
-    parent = out.absolute().parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".comparing", dir=parent))
-    except OSError as exc:
-        raise CompareError(f"{out}: cannot create it: {exc.strerror}") from None
-    try:
-        staged = tmp / out.name
-        staged.mkdir()
+    with staging.staged(out, suffix=".comparing", error=CompareError) as staged:
         (staged / "compare.md").write_text(markdown(rows, sides))
         (staged / "compare.json").write_text(
             json.dumps(_report(sides, rows, window), indent=2) + "\n")
         compare_figures.draw(staged, sides)
-        _check_out(out)
-        if out.is_dir():
-            out.rmdir()
-        os.rename(staged, out)
-    except OSError as exc:
-        raise CompareError(f"{out}: cannot write it: {exc.strerror or exc}") from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return rows
 
 

@@ -16,21 +16,13 @@ from pathlib import Path
 from typing import Any
 
 from huygens_ros import __version__
+from huygens_ros.cli import args as cli_args
 from huygens_ros.errors import HuygensError
 from huygens_ros.lab import cleaning, logs, recording
 
+POSITIVE = cli_args.integer(1)
 PROG = "huygens-rig import"
 DEFAULT_WINDOW = 1000  # the analyzer's running-average length, as in a live run
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a positive integer")
-    return value
 
 
 def parser() -> argparse.ArgumentParser:
@@ -41,10 +33,10 @@ def parser() -> argparse.ArgumentParser:
                     help="CSV with a 'time,clock' header, or one file of times per clock")
     ap.add_argument("--out", type=Path, required=True, metavar="BAG",
                     help="bag directory to create (must not exist, or be empty)")
-    ap.add_argument("--max-gap", type=_positive, default=cleaning.MAX_GAP, metavar="CYCLES",
+    ap.add_argument("--max-gap", type=POSITIVE, default=cleaning.MAX_GAP, metavar="CYCLES",
                     help="longest run of missing cycles still counted as exact "
                          f"(default {cleaning.MAX_GAP})")
-    ap.add_argument("--window", type=_positive, default=DEFAULT_WINDOW,
+    ap.add_argument("--window", type=POSITIVE, default=DEFAULT_WINDOW,
                     help=f"running-average length of the analysis (default {DEFAULT_WINDOW})")
     return ap
 
@@ -71,7 +63,7 @@ def import_files(
     window: int = DEFAULT_WINDOW,
 ) -> tuple[list[cleaning.CleanClock], dict[str, Any]]:
     """Read, clean and write; returns the cleaned clocks and the analysis summary."""
-    recording._check_out(out)
+    recording.check_out(out)
     rec = logs.read(files)
     where = {k: ", ".join(v) for k, v in rec.files.items()}
     clocks = cleaning.clean(rec.times, where=where, max_gap=max_gap)

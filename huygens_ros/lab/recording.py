@@ -14,14 +14,12 @@ place when complete, so an error or Ctrl-C never leaves a half-written bag.
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 from huygens_ros.bag.writer import BagWriter
 from huygens_ros.errors import BagError
+from huygens_ros.lab import staging
 from huygens_ros.lab.analysis import Analyzer, Output
 from huygens_ros.lab.cleaning import CleanClock
 from huygens_ros.ros import cdr, topics
@@ -87,34 +85,15 @@ def _write_run(bag: BagWriter, clocks: list[CleanClock], *, window: int,
     return summary
 
 
-def _check_out(out: Path) -> None:
-    if out.is_symlink() or (out.exists() and not out.is_dir()):
-        raise BagError(f"{out}: exists and is not a directory; not overwriting")
-    if out.is_dir() and any(out.iterdir()):
-        raise BagError(f"{out}: directory exists and is not empty; not overwriting")
+def check_out(out: Path) -> None:
+    staging.check_out(out, BagError)
 
 
 def write(out: Path, clocks: list[CleanClock], *, window: int, run_info: dict[str, Any]
           ) -> dict[str, Any]:
     """Write the bag at `out` (new or an empty directory); returns the analysis summary."""
-    _check_out(out)
-    parent = out.absolute().parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".importing", dir=parent))
-    except OSError as exc:
-        raise BagError(f"{out}: cannot create the bag: {exc.strerror}") from None
-    try:
-        staged = tmp / out.name
+    with staging.staged(out, suffix=".importing", error=BagError, create=False) as staged:
         with BagWriter(staged, metadata=run_info, flush_every_ns=_NEVER_NS) as bag:
             summary = _write_run(bag, clocks, window=window, run_info=run_info)
         (staged / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        _check_out(out)
-        if out.is_dir():
-            out.rmdir()
-        os.rename(staged, out)
-    except OSError as exc:
-        raise BagError(f"{out}: cannot write the bag: {exc.strerror}") from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return summary

@@ -22,6 +22,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from huygens_ros.cli import args as cli_args
 from huygens_ros.errors import HuygensError
 from huygens_ros.lab.calibrate import decay, figures, output, twin
 from huygens_ros.lab.calibrate.calibration import Result, calibrate, report
@@ -31,18 +32,9 @@ from huygens_ros.lab.calibrate.summaries import restrict
 from huygens_ros.sim.params import PAPER_H, PAPER_MU
 from huygens_ros.studies import sweep
 
+POSITIVE = cli_args.integer(1)
 PROG = "huygens-rig calibrate"
 FIGURE_SEED = 7  # the calibrated twin drawn beside the data: one record of its own
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a positive integer")
-    return value
 
 
 def _positive_float(text: str) -> float:
@@ -76,11 +68,11 @@ def parser() -> argparse.ArgumentParser:
                     help="omega for a decay CSV by cycle (default the paper's)")
     ap.add_argument("--validate", action="store_true",
                     help="calibrate the twin's own data sets blind; coverage table")
-    ap.add_argument("--seeds", type=_positive_int, default=20, help="--validate: data sets "
+    ap.add_argument("--seeds", type=POSITIVE, default=20, help="--validate: data sets "
                     "per case (default 20)")
-    ap.add_argument("--periods", type=_positive_int, default=4000,
+    ap.add_argument("--periods", type=POSITIVE, default=4000,
                     help="--validate: periods per data set (default 4000)")
-    ap.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
+    ap.add_argument("--workers", type=POSITIVE, default=os.cpu_count() or 1,
                     help="processes (default: the CPU count)")
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="run on a Dask cluster ('local' for a LocalCluster)")

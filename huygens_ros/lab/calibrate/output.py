@@ -9,50 +9,25 @@ parameter table says so at run time) and a non-zero value was estimated.
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
 from huygens_ros.errors import ConfigError
+from huygens_ros.lab import staging
 from huygens_ros.lab.calibrate.data import CalibrationError
 from huygens_ros.lab.calibrate.twin import Case
 from huygens_ros.ros import config, parameters
 
 
 def check_out(out: Path) -> None:
-    if out.is_symlink() or (out.exists() and not out.is_dir()):
-        raise CalibrationError(f"{out}: exists and is not a directory; not overwriting")
-    if out.is_dir() and any(out.iterdir()):
-        raise CalibrationError(f"{out}: directory exists and is not empty; not overwriting")
+    staging.check_out(out, CalibrationError)
 
 
-@contextmanager
-def staged(out: Path) -> Iterator[Path]:
-    """A temporary directory beside `out`, renamed to `out` if the block completes."""
-    check_out(out)
-    parent = out.absolute().parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".calibrating", dir=parent))
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o777 & ~mask)  # a directory like any other, not mkdtemp's private one
-    except OSError as exc:
-        raise CalibrationError(f"{out}: cannot create: {exc.strerror}") from None
-    try:
-        yield tmp
-        check_out(out)
-        if out.is_dir():
-            out.rmdir()
-        os.rename(tmp, out)
-    except OSError as exc:
-        raise CalibrationError(f"{out}: cannot write: {exc.strerror}") from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+def staged(out: Path) -> AbstractContextManager[Path]:
+    """The output directory, staged beside `out` and renamed to it if the block completes."""
+    return staging.staged(out, suffix=".calibrating", error=CalibrationError)
 
 
 def write_json(path: Path, data: dict[str, Any]) -> None:
