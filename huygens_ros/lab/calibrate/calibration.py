@@ -18,9 +18,17 @@ from typing import Any
 import numpy as np
 
 from huygens_ros import __version__
-from huygens_ros.lab.calibrate import intervals, summaries, timing
+from huygens_ros.lab.calibrate import intervals, summaries, timing, valley
 from huygens_ros.lab.calibrate.data import CalibrationError, Record
-from huygens_ros.lab.calibrate.inference import SEED_BASE, Fit, Mapper, Problem, fit, serial
+from huygens_ros.lab.calibrate.inference import (
+    SEED_BASE,
+    Fit,
+    Mapper,
+    Problem,
+    _Fitter,
+    fit,
+    serial,
+)
 from huygens_ros.lab.calibrate.timing import Estimate
 from huygens_ros.lab.calibrate.twin import Case, record, start_phase
 
@@ -63,6 +71,10 @@ def calibrate(data: Record, *, mu: float, h: float, mapper: Mapper = serial) -> 
                 phase2=start_phase(data))
     problem = Problem(data, base)
     result = fit(problem, mapper=mapper)
+    walker = _Fitter(problem, mapper)
+    result.valley = valley.walk(walker, result.stages, result.metric,
+                                (result.eps, result.alpha), data.pair_period())
+    result.simulations += walker.simulations
     case = problem.base.with_(eps=result.eps, alpha=result.alpha)
     noise = _through_twin(data, case, noise, mapper)
     case = case.with_(rho=noise.rho.value, gate=noise.gate.value)

@@ -117,6 +117,9 @@ class Fit:
     metric: Metric
     cov_sims: np.ndarray  # (COV_SEEDS, statistics + period) at the best point
     simulations: int
+    # The region walked along its valley beyond the last box (valley.walk): (eps, alpha,
+    # passes, half cell per axis, omega) per point.
+    valley: list[Any] = field(default_factory=list)
 
     @property
     def final(self) -> Stage:
@@ -147,11 +150,33 @@ class Metric:
         cov = np.cov(stats, rowvar=False) + np.diag(_floor(observed) ** 2)
         null = distance(stats[:, None, :], stats.mean(axis=0), cov, records=0)
         k = len(observed)
-        return cls(cov, max(float(np.quantile(null, 0.95)), float(CHI2_95[k])))
+        return cls(cov, max(float(np.quantile(null, 0.95)), hotelling_95(k, len(stats))))
 
 
-# chi-squared 95 % quantiles by degrees of freedom: a floor under the simulated threshold.
-CHI2_95 = {1: 3.841, 2: 5.991, 3: 7.815, 4: 9.488, 5: 11.07, 6: 12.59, 7: 14.07, 8: 15.51}
+def _beta_cdf(x: float, a: float, b: float) -> float:
+    """The regularized incomplete beta function I_x(a, b) (a >= 1/2), by quadrature in
+    s = sqrt(t / x), which keeps the integrand finite at t = 0."""
+    s = np.linspace(0.0, 1.0, 20001)[1:]
+    t = x * s * s
+    logb = math.lgamma(a) + math.lgamma(b) - math.lgamma(a + b)
+    f = np.exp((a - 1) * np.log(t) + (b - 1) * np.log1p(-t) - logb) * 2.0 * x * s
+    f = np.concatenate([[2.0 * math.sqrt(x) * math.exp(-logb) if a == 0.5 else 0.0], f])
+    return float(np.sum(0.5 * (f[1:] + f[:-1])) / 20000.0)
+
+
+def hotelling_95(k: int, n: int) -> float:
+    """The 95 % quantile of d for Gaussian statistics whose covariance is estimated from n
+    records (independent of the data and of the point's mean): Hotelling's T^2 with n - 1
+    degrees of freedom, k(n-1)/(n-k) F(k, n-k).  The chi-squared quantile would treat the
+    32 records' covariance as exact; with 6 statistics it is 12.6 against 17.7."""
+    a, b = 0.5 * k, 0.5 * (n - k)
+    lo, hi = 0.0, 1.0
+    for _ in range(60):  # bisection on the beta variable x = k F / (k F + n - k)
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _beta_cdf(mid, a, b) < 0.95 else (lo, mid)
+    x = 0.5 * (lo + hi)
+    f = x / (1.0 - x) * (n - k) / k
+    return k * (n - 1) / (n - k) * f
 
 
 def distance(sims: np.ndarray, observed: np.ndarray, cov: np.ndarray, *, records: int,
@@ -242,6 +267,17 @@ class Surrogate:
     alpha: np.ndarray
     d: np.ndarray
     inside: np.ndarray  # within the stage's own box
+    coef: np.ndarray  # (6 terms, statistics): the model in box units u, v
+    centre: tuple[float, float]  # the box's centre (eps, alpha)
+    half: tuple[float, float]  # the box's half-widths
+
+    def jacobian(self, eps: float, alpha: float) -> np.ndarray:
+        """d statistics / d (eps, alpha) of the model at a point: (statistics, 2)."""
+        u = (eps - self.centre[0]) / self.half[0]
+        v = (alpha - self.centre[1]) / self.half[1]
+        du = np.array([0.0, 1.0, 0.0, 2.0 * u, v, 0.0]) @ self.coef / self.half[0]
+        dv = np.array([0.0, 0.0, 1.0, 0.0, u, 2.0 * v]) @ self.coef / self.half[1]
+        return np.stack([du, dv], axis=-1)
 
     def best(self) -> tuple[float, float, bool]:
         i, j = np.unravel_index(int(np.argmin(self.d)), self.d.shape)
@@ -269,7 +305,7 @@ def surrogate(stage: Stage, sims: np.ndarray, observed: np.ndarray,
     d = np.einsum("...i,ij,...j->...", r, inv, r) / (1.0 + 1.0 / MEAN_SEEDS)
     d[alpha < 0.0] = np.inf
     inside = (np.abs(fu) <= 1.0) & (np.abs(fv) <= 1.0)
-    return Surrogate(ce + he * fu, alpha, np.asarray(d), inside)
+    return Surrogate(ce + he * fu, alpha, np.asarray(d), inside, coef, (ce, ca), (he, ha))
 
 
 def _recentred(box: tuple[float, float, float, float], centre: tuple[float, float, bool]

@@ -74,6 +74,10 @@ def profile_interval(fit: Fit, axis: int, *, low: float = -math.inf) -> Estimate
             lo, lo_edge = min(lo, wlo), wlo_edge
         if hi_edge:
             hi, hi_edge = max(hi, whi), whi_edge
+    for p in fit.valley:  # the region beyond the last box, along its valley
+        if p.passes:
+            at = p.eps if axis == 0 else p.alpha
+            lo, hi = min(lo, at - p.half[axis]), max(hi, at + p.half[axis])
     return Estimate(value, max(min(lo, value), low), max(hi, value))
 
 
@@ -83,6 +87,7 @@ def omega_interval(fit: Fit, data_period: float) -> Estimate:
         region = st.region if st.region.any() else st.d == st.d.min()
         # The omega that gives the twin of each point the data's mean period.
         omegas.append(st.omega * st.period[region] / data_period)
+    omegas.append(np.array([p.omega for p in fit.valley if p.passes]))
     every = np.concatenate(omegas)
     spread = float(np.std(fit.cov_sims[:, -1], ddof=1)) / data_period * fit.omega
     return Estimate(fit.omega, min(float(every.min()), fit.omega) - Z95 * spread,

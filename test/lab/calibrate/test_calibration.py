@@ -8,6 +8,7 @@ import pytest
 from calibrate_helpers import dirty, paper_case
 
 from huygens_ros.lab.calibrate.calibration import calibrate, report
+from huygens_ros.lab.calibrate.inference import hotelling_95
 from huygens_ros.lab.calibrate.twin import Case
 
 CHECKED = ("eps", "alpha", "omega", "rho", "timing_uncertainty")
@@ -57,3 +58,27 @@ def test_a_noise_free_slipping_record_pins_eps_and_a_noisy_locked_one_does_not(
     doc = report(pinned, fixed={})
     assert doc["identified"]["eps"] == "pinned"
     assert set(CHECKED) <= set(doc["parameters"])
+
+
+def test_a_lock_forming_inside_a_noise_free_record_is_covered_along_its_valley(
+        tmp_path: Path) -> None:
+    # eps = 5e-4 locks within the record: the locked phase fixes a thin diagonal valley in
+    # (eps, alpha) whose length the zoom's last box does not hold; the truth lies in the
+    # valley outside that box, so the projection of the box's region alone missed it.
+    case = paper_case(5e-4, 0.0)
+    r = calibrate(dirty(tmp_path, case, 1000, 3), mu=case.mu, h=case.h)
+    for name in ("eps", "alpha"):
+        e = r.estimates[name]
+        assert e.lo <= getattr(case, name) <= e.hi, (name, e)
+    assert any(p.passes and not (r.fit.final.alpha[0] <= p.alpha <= r.fit.final.alpha[-1])
+               for p in r.fit.valley)
+    # Still pinned: a few tens of per cent of eps, not the whole box.
+    assert r.estimates["eps"].hi - r.estimates["eps"].lo < 0.5 * case.eps
+
+
+def test_the_critical_value_is_hotellings_for_a_covariance_from_records() -> None:
+    # Large n: the chi-squared quantiles (1 and 6 degrees of freedom).
+    assert hotelling_95(1, 10**5) == pytest.approx(3.841, rel=2e-3)
+    assert hotelling_95(6, 10**5) == pytest.approx(12.59, rel=2e-3)
+    # 6 statistics, covariance from 32 records: 6 * 31 / 26 * F_0.95(6, 26) = 2.47 (tables).
+    assert hotelling_95(6, 32) == pytest.approx(6 * 31 / 26 * 2.474, rel=3e-3)
