@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from huygens_ros import __version__
-from huygens_ros.lab.calibrate import intervals, summaries, timing, valley
+from huygens_ros.lab.calibrate import edges, intervals, summaries, timing, valley
 from huygens_ros.lab.calibrate.data import CalibrationError, Record
 from huygens_ros.lab.calibrate.inference import (
     SEED_BASE,
@@ -74,6 +74,7 @@ def calibrate(data: Record, *, mu: float, h: float, mapper: Mapper = serial) -> 
     walker = _Fitter(problem, mapper)
     result.valley = valley.walk(walker, result.stages, result.metric,
                                 (result.eps, result.alpha), data.pair_period())
+    result.valley += _own_edges(walker, result, data.pair_period())
     result.simulations += walker.simulations
     case = problem.base.with_(eps=result.eps, alpha=result.alpha)
     noise = _through_twin(data, case, noise, mapper)
@@ -87,6 +88,20 @@ def calibrate(data: Record, *, mu: float, h: float, mapper: Mapper = serial) -> 
         "noise_common": noise.common,
     }
     return Result(case, est, noise, result, data, time.perf_counter() - start)
+
+
+def _own_edges(walker: _Fitter, result: Fit, data_period: float) -> list[valley.Point]:
+    """The final grid's region edges, each point by its own covariance (edges.py); the
+    first, widest grid's too where the final region reaches the final grid's edge (the
+    interval's side is then an earlier stage's)."""
+    final = result.final
+    out = edges.extend(walker, final, data_period)
+    region = final.region
+    touches = bool(region[0].any() or region[-1].any() or region[:, 0].any()
+                   or region[:, -1].any())
+    if touches and len(result.stages) > 1:
+        out += edges.extend(walker, result.stages[0], data_period)
+    return out
 
 
 def correction_task(case: dict[str, float], cycles: list[np.ndarray], periods: int,

@@ -117,8 +117,8 @@ class Fit:
     metric: Metric
     cov_sims: np.ndarray  # (COV_SEEDS, statistics + period) at the best point
     simulations: int
-    # The region walked along its valley beyond the last box (valley.walk): (eps, alpha,
-    # passes, half cell per axis, omega) per point.
+    # Points tested beyond the grids' regions (valley.walk along the valley, edges.extend
+    # by each point's own covariance): valley.Point, those that pass widen the intervals.
     valley: list[Any] = field(default_factory=list)
 
     @property
