@@ -13,11 +13,11 @@ weight).  The same seeds at every point (common random numbers) keep d smooth in
 parameters.  The 95 % region is a Monte Carlo test inverted: a point is in when d, or d
 with the point's own spread (a locked pair's statistics scatter far less than a slipping
 pair's), is under the 95 % quantile of d for data sets of the best point (its
-``COV_SEEDS`` records against their mean), and never under the chi-squared quantile of
-as many degrees of freedom as statistics.  An interval is the region's projection:
-conservative, and never narrower than the data support.  The grid starts wide and zooms:
-each stage spans the cells with d under ``ZOOM`` thresholds (one cell more on each side),
-until the region stops shrinking.
+``COV_SEEDS`` records against their mean), and never under Hotelling's T^2 quantile for a
+covariance estimated from ``COV_SEEDS`` records (:func:`hotelling_95`).  An interval is
+the region's projection: conservative, and never narrower than the data support.  The
+grid starts wide and zooms: each stage spans the cells with d under ``ZOOM`` thresholds
+(one cell more on each side), until the region stops shrinking.
 """
 
 from __future__ import annotations

@@ -5,10 +5,12 @@ on each axis, widened by half a grid cell on each side (the grid cannot say more
 the region of the statistics' quadratic model inside the box where that reaches further
 (a thin diagonal valley of good fits that the grid's points straddle).  Where
 the region touches the edge of the final grid, the previous, wider stage decides that
-side: an interval is never cut short by the zoom.  omega's interval holds every omega
-that makes the twin's mean period the data's at a point of the region, widened by the
-scatter of the mean period among the twin's records (every stage's region: the coarse
-ones keep it honest where the zoom went too far).
+side: an interval is never cut short by the zoom.  Points found passing beyond the
+grids (:mod:`.valley` along the region's valley, :mod:`.edges` each by its own
+covariance) widen the intervals by half the step that reached them.  omega's interval
+holds every omega that makes the twin's mean period the data's at a point of the region,
+widened by the scatter of the mean period among the twin's records (every stage's
+region: the coarse ones keep it honest where the zoom went too far).
 """
 
 from __future__ import annotations
