@@ -5,10 +5,12 @@ on each axis, widened by half a grid cell on each side (the grid cannot say more
 the region of the statistics' quadratic model inside the box where that reaches further
 (a thin diagonal valley of good fits that the grid's points straddle).  Where
 the region touches the edge of the final grid, the previous, wider stage decides that
-side: an interval is never cut short by the zoom.  omega's interval holds every omega
-that makes the twin's mean period the data's at a point of the region, widened by the
-scatter of the mean period among the twin's records (every stage's region: the coarse
-ones keep it honest where the zoom went too far).
+side: an interval is never cut short by the zoom.  Points found passing beyond the
+grids (:mod:`.valley` along the region's valley, :mod:`.edges` each by its own
+covariance) widen the intervals by half the step that reached them.  omega's interval
+holds every omega that makes the twin's mean period the data's at a point of the region,
+widened by the scatter of the mean period among the twin's records (every stage's
+region: the coarse ones keep it honest where the zoom went too far).
 """
 
 from __future__ import annotations
@@ -74,6 +76,10 @@ def profile_interval(fit: Fit, axis: int, *, low: float = -math.inf) -> Estimate
             lo, lo_edge = min(lo, wlo), wlo_edge
         if hi_edge:
             hi, hi_edge = max(hi, whi), whi_edge
+    for p in fit.valley:  # the region beyond the last box, along its valley
+        if p.passes:
+            at = p.eps if axis == 0 else p.alpha
+            lo, hi = min(lo, at - p.half[axis]), max(hi, at + p.half[axis])
     return Estimate(value, max(min(lo, value), low), max(hi, value))
 
 
@@ -83,6 +89,7 @@ def omega_interval(fit: Fit, data_period: float) -> Estimate:
         region = st.region if st.region.any() else st.d == st.d.min()
         # The omega that gives the twin of each point the data's mean period.
         omegas.append(st.omega * st.period[region] / data_period)
+    omegas.append(np.array([p.omega for p in fit.valley if p.passes]))
     every = np.concatenate(omegas)
     spread = float(np.std(fit.cov_sims[:, -1], ddof=1)) / data_period * fit.omega
     return Estimate(fit.omega, min(float(every.min()), fit.omega) - Z95 * spread,
