@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -25,7 +24,6 @@ from typing import Any
 
 from huygens_ros import __version__
 from huygens_ros.cli import args as cli_args
-from huygens_ros.errors import HuygensError
 from huygens_ros.lab import compare_figures, staging
 from huygens_ros.lab.compare_data import ROWS, CompareError, Side, analyse, load, rows_of
 from huygens_ros.lab.crossings_import import DEFAULT_WINDOW
@@ -108,27 +106,17 @@ def compare(data: Path, twin: Path, out: Path, *, window: int = DEFAULT_WINDOW,
     return rows
 
 
-def _interrupt(signum: int, _frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     ap = parser()
     try:
         args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
     except SystemExit as exc:  # argparse printed its usage line
         return int(exc.code) if isinstance(exc.code, int) else 2
-    old = signal.signal(signal.SIGTERM, _interrupt)
-    try:
-        rows = compare(args.data, args.twin, args.out, window=args.window)
-    except HuygensError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; nothing written", file=sys.stderr)
-        return 130
-    finally:
-        signal.signal(signal.SIGTERM, old)
+    code, rows = staging.run_command(
+        PROG, lambda: compare(args.data, args.twin, args.out, window=args.window),
+        interrupted="nothing written")
+    if rows is None:
+        return code
     sys.stdout.write((args.out / "compare.md").read_text())
     print(f"wrote {len(rows)} rows into {args.out}/compare.md and compare.json, and "
           f"{', '.join(compare_figures.FIGURES)}")

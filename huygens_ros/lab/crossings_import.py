@@ -9,7 +9,6 @@ one line naming it (and the line) and exit code 1; bad arguments give exit code 
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -17,8 +16,7 @@ from typing import Any
 
 from huygens_ros import __version__
 from huygens_ros.cli import args as cli_args
-from huygens_ros.errors import HuygensError
-from huygens_ros.lab import cleaning, logs, recording
+from huygens_ros.lab import cleaning, logs, recording, staging
 
 POSITIVE = cli_args.integer(1)
 PROG = "huygens-rig import"
@@ -87,29 +85,18 @@ def _describe(c: cleaning.CleanClock) -> str:
     return f"  {c.name}: " + "; ".join(parts)
 
 
-def _interrupt(signum: int, _frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     ap = parser()
     try:
         args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
     except SystemExit as exc:  # argparse printed its usage line
         return int(exc.code) if isinstance(exc.code, int) else 2
-    # A kill asks for the same clean exit as Ctrl-C: the staged bag is removed.
-    old = signal.signal(signal.SIGTERM, _interrupt)
-    try:
-        clocks, summary = import_files(args.files, args.out, max_gap=args.max_gap,
-                                       window=args.window)
-    except HuygensError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; no bag written", file=sys.stderr)
-        return 130
-    finally:
-        signal.signal(signal.SIGTERM, old)
+    code, done = staging.run_command(PROG, lambda: import_files(
+        args.files, args.out, max_gap=args.max_gap, window=args.window),
+        interrupted="no bag written")
+    if done is None:
+        return code
+    clocks, summary = done
     print(f"{args.out}: {sum(len(c.times) for c in clocks)} crossings of {len(clocks)} clocks "
           f"(measured)")
     for c in clocks:

@@ -1,4 +1,4 @@
-"""Output directories written whole or not at all.
+"""Output directories written whole or not at all, and the commands that write them.
 
 A command that writes a directory (a bag, a calibration, a comparison) builds it beside
 its destination and renames it into place only when every file is written, so an error,
@@ -9,12 +9,17 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
+import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TypeVar
 
 from huygens_ros.errors import HuygensError
+
+T = TypeVar("T")
 
 
 def check_out(out: Path, error: type[HuygensError]) -> None:
@@ -52,3 +57,28 @@ def staged(out: Path, *, error: type[HuygensError], suffix: str, create: bool = 
         raise error(f"{out}: cannot write it: {exc.strerror or exc}") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _interrupt(signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def run_command(prog: str, work: Callable[[], T], *, interrupted: str,
+                usage: tuple[type[HuygensError], ...] = ()) -> tuple[int, T | None]:
+    """Run a command's work: (0, its result), or (the exit code, None) after one line on
+    stderr: 2 for a `usage` error, 1 for another HuygensError, 130 on Ctrl-C.  A kill asks
+    for the same clean exit as Ctrl-C, so a staged output is removed on either."""
+    old = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return 0, work()
+    except usage as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2, None
+    except HuygensError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 1, None
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted; {interrupted}", file=sys.stderr)
+        return 130, None
+    finally:
+        signal.signal(signal.SIGTERM, old)

@@ -15,6 +15,7 @@ from huygens_ros.errors import ForeignMessageError
 from huygens_ros.nodes.common import (
     clock_names,
     declare_parameters,
+    drain,
     flush_publishers,
     index_of,
     run_node,
@@ -156,14 +157,7 @@ class ClockNode(Node):
         """Run on without a peer only once it is known dead (see peers)."""
         assert self.watcher is not None  # a hosted clock's host watches for it
 
-        def drain() -> None:
-            for _ in range(100000):
-                before = self.callbacks
-                executor.spin_once(timeout_sec=0.0)
-                if self.callbacks == before:
-                    return
-
-        for v in self.watcher.check(drain):
+        for v in self.watcher.check(lambda: drain(executor, lambda: self.callbacks)):
             self.get_logger().warning(
                 f"lost {v.why} at t = {self.proc.pendulum.t:.3f} s: running on without it")
             self.proc.on_lost(v.peer)

@@ -25,7 +25,7 @@ from std_msgs.msg import Header, Int64, Int64MultiArray
 
 from huygens_ros.errors import ForeignMessageError, ParameterError
 from huygens_ros.nodes.clock import ClockNode, Placement
-from huygens_ros.nodes.common import flush_publishers, run_node, spin
+from huygens_ros.nodes.common import drain, flush_publishers, run_node, spin
 from huygens_ros.nodes.watch import Watcher, foreign, went_back
 from huygens_ros.ros import cdr, convert, qos, topics
 from huygens_ros.sim.lockstep import ClockState, Kick, Status
@@ -163,14 +163,7 @@ class ClockHost(Node):
 
     def watch_peers(self, executor) -> None:  # noqa: ANN001
         """As a lone clock does (see peers), once for all of them."""
-        def drain() -> None:
-            for _ in range(100000):
-                before = self.callbacks
-                executor.spin_once(timeout_sec=0.0)
-                if self.callbacks == before:
-                    return
-
-        for v in self.watcher.check(drain):
+        for v in self.watcher.check(lambda: drain(executor, lambda: self.callbacks)):
             t = self.clocks[0].proc.pendulum.t
             self.get_logger().warning(f"lost {v.why} at t = {t:.3f} s: running on without it")
             for c in self.clocks:

@@ -336,6 +336,16 @@ STOPPED_FLUSH = 0.5  # s: a stopped run's listeners are stopping too, or already
 FLUSH, FLUSH_OFF_HOST = 3.0, 15.0
 
 
+def drain(executor, handed: Callable[[], int]) -> None:  # noqa: ANN001
+    """Spin until a pass hands nothing over (`handed` counts the callbacks so far), so a
+    verdict on a peer is taken on everything that has already arrived."""
+    for _ in range(100000):
+        before = handed()
+        executor.spin_once(timeout_sec=0.0)
+        if handed() == before:
+            return
+
+
 def flush_publishers(publishers, seconds: float | None = None) -> None:  # noqa: ANN001
     """Give reliable subscribers the last messages before the writers disappear.
 

@@ -243,7 +243,7 @@ def eps_max_selfconsistent(
     r = abs(alpha) * omega / (4.0 * mu)
     if r == 0.0:
         return 0.0
-    cos_p = (math.sqrt(1.0 + 8.0 * r * r) - 1.0) / (4.0 * r)
+    cos_p = _peak_cos(r)
     sin_p = math.sqrt(1.0 - cos_p * cos_p)
     return eps_max_first_order(alpha, mu, h) * sin_p * (1.0 + r * cos_p)
 
@@ -253,7 +253,12 @@ def boundary_phase_selfconsistent(
 ) -> float:
     """Locked phase at the edge of the locking range (eps -> eps_max, alpha > 0, eps > 0)."""
     r = abs(alpha) * omega / (4.0 * mu)
-    return math.acos((math.sqrt(1.0 + 8.0 * r * r) - 1.0) / (4.0 * r)) if r > 0.0 else HALF_PI
+    return math.acos(_peak_cos(r)) if r > 0.0 else HALF_PI
+
+
+def _peak_cos(r: float) -> float:
+    """cos(phi*) where cos(phi) + r*cos(2phi) = 0: the phase step's peak (r > 0)."""
+    return (math.sqrt(1.0 + 8.0 * r * r) - 1.0) / (4.0 * r)
 
 
 def locked_phase_selfconsistent(

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import signal
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -24,6 +23,7 @@ from typing import Any
 
 from huygens_ros.cli import args as cli_args
 from huygens_ros.errors import HuygensError
+from huygens_ros.lab import staging
 from huygens_ros.lab.calibrate import decay, figures, output, twin
 from huygens_ros.lab.calibrate.calibration import Result, calibrate, report
 from huygens_ros.lab.calibrate.data import load
@@ -189,18 +189,13 @@ def run_calibrate(args: argparse.Namespace) -> None:
     _print(result, args.out)
 
 
-def _interrupt(signum: int, _frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     ap = parser()
     try:
         args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
     except SystemExit as exc:
         return int(exc.code) if isinstance(exc.code, int) else 2
-    old = signal.signal(signal.SIGTERM, _interrupt)
-    try:
+    def work() -> None:
         _check(args)
         if args.validate:
             from huygens_ros.lab.calibrate import validate
@@ -208,18 +203,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             validate.run(args)
         else:
             run_calibrate(args)
-    except UsageError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    except HuygensError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; nothing written", file=sys.stderr)
-        return 130
-    finally:
-        signal.signal(signal.SIGTERM, old)
-    return 0
+
+    code, _ = staging.run_command(PROG, work, interrupted="nothing written",
+                                  usage=(UsageError,))
+    return code
 
 
 if __name__ == "__main__":
