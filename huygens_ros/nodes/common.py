@@ -371,6 +371,8 @@ def flush_publishers(publishers, seconds: float | None = None) -> None:  # noqa:
 
 
 N = TypeVar("N", bound=Node)
+# s: the longest a node's teardown may take once its work is delivered (see _teardown).
+TEARDOWN_BOUND = 5.0
 
 
 def run_node(factory: Callable[[], N], loop: Callable[[N, Any], int]) -> None:
@@ -384,6 +386,7 @@ def run_node(factory: Callable[[], N], loop: Callable[[N, Any], int]) -> None:
         signal.signal(sig, _on_signal)
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     node = None
+    executor = None
     code = 0
     try:
         node = factory()
@@ -413,16 +416,53 @@ def run_node(factory: Callable[[], N], loop: Callable[[N, Any], int]) -> None:
         print(f"[{node.get_name() if node else 'huygens_ros'}] error: {e}", file=sys.stderr)
         code = 2
     finally:
-        if node is not None:
-            shutdown = getattr(node, "on_shutdown", None)
-            if shutdown is not None:
-                try:
-                    shutdown()
-                except KeyboardInterrupt:
-                    pass  # a second Ctrl-C while closing: close what we can, quietly
-                except Exception as e:  # noqa: BLE001  (shutdown must finish; say what broke)
-                    print(f"[{node.get_name()}] error while shutting down: {e}", file=sys.stderr)
-                    code = code or 1
-            node.destroy_node()
-        rclpy.try_shutdown()
+        code = _deliver(node, code)
+        _teardown(node, executor, code)
     sys.exit(code)
+
+
+def _deliver(node: Node | None, code: int) -> int:
+    """What the node owes the run before it goes (its last messages, its bag): its
+    `on_shutdown`.  Returns the exit code, 1 if that failed."""
+    shutdown = getattr(node, "on_shutdown", None)
+    if node is None or shutdown is None:
+        return code
+    try:
+        shutdown()
+    except KeyboardInterrupt:
+        pass  # a second Ctrl-C while closing: close what we can, quietly
+    except Exception as e:  # noqa: BLE001  (shutdown must finish; say what broke)
+        print(f"[{node.get_name()}] error while shutting down: {e}", file=sys.stderr)
+        return code or 1
+    return code
+
+
+def _teardown(node: Node | None, executor, code: int) -> None:  # noqa: ANN001
+    """Let go of every rcl and DDS entity, in rclpy's own order: the executor first, then
+    the node's entities, then the context.
+
+    The executor shuts down first, so it lets go of the entities it holds (the events
+    executor holds each one `in use`) before they are destroyed: each is destroyed here, by
+    destroy_node, while the context lives.  Left to the executor's destructor, they would
+    be destroyed during the interpreter's exit, after the context's shutdown.
+
+    Everything the node owed is delivered by now (`_deliver`), and its exit code known, so
+    a teardown that does not return within TEARDOWN_BOUND (a Fast DDS destruction that
+    blocks below Python) loses nothing when it is abandoned: the process then leaves with
+    one warning line and that code (see exit_bound).  Killing it from outside would tell
+    the launcher it failed.
+    """
+    global _config_guard
+    from huygens_ros.nodes import exit_bound
+
+    for stream in (sys.stdout, sys.stderr):  # an abandoned teardown flushes nothing
+        with contextlib.suppress(Exception):
+            stream.flush()
+    exit_bound.arm(node.get_name() if node is not None else "huygens_ros", code,
+                   TEARDOWN_BOUND)
+    _config_guard = None
+    if executor is not None:
+        executor.shutdown()
+    if node is not None:
+        node.destroy_node()
+    rclpy.try_shutdown()
