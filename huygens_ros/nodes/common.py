@@ -26,6 +26,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from huygens_ros.errors import HuygensError, ParameterError
+from huygens_ros.nodes import exit_bound
 from huygens_ros.ros import parameters, rig_config
 from huygens_ros.ros.env import leaves_host, ros_defaults
 from huygens_ros.ros.parameters import Kind, Param, Values
@@ -443,8 +444,9 @@ def _teardown(node: Node | None, executor, code: int) -> None:  # noqa: ANN001
 
     The executor shuts down first, so it lets go of the entities it holds (the events
     executor holds each one `in use`) before they are destroyed: each is destroyed here, by
-    destroy_node, while the context lives.  Left to the executor's destructor, they would
-    be destroyed during the interpreter's exit, after the context's shutdown.
+    destroy_node, while the context lives (nodes destroyed while it held them, a clock
+    host's clocks, go as it lets go).  Left to the executor's destructor, they would be
+    destroyed during the interpreter's exit, after the context's shutdown.
 
     Everything the node owed is delivered by now (`_deliver`), and its exit code known, so
     a teardown that does not return within TEARDOWN_BOUND (a Fast DDS destruction that
@@ -453,8 +455,6 @@ def _teardown(node: Node | None, executor, code: int) -> None:  # noqa: ANN001
     the launcher it failed.
     """
     global _config_guard
-    from huygens_ros.nodes import exit_bound
-
     for stream in (sys.stdout, sys.stderr):  # an abandoned teardown flushes nothing
         with contextlib.suppress(Exception):
             stream.flush()

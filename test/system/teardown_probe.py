@@ -26,7 +26,7 @@ from std_msgs.msg import Int64
 from huygens_ros.nodes import common
 from huygens_ros.ros import qos
 
-BOUND = 1.0  # s: the probe's teardown bound (the nodes' own is common.TEARDOWN_BOUND)
+BOUND = 1.0  # s: the bound of a teardown that sticks (a clean one has the nodes' own)
 _HOLDING_THE_GIL = ctypes.PyDLL(None)
 
 
@@ -85,7 +85,8 @@ def loop(node: ProbeNode, executor: Any) -> int:
 
 def main() -> None:
     mode, code = sys.argv[1], int(sys.argv[2])
-    common.TEARDOWN_BOUND = BOUND
+    if mode != "clean":  # it will stick: no need to wait the nodes' bound
+        common.TEARDOWN_BOUND = BOUND
     common.run_node(lambda: ProbeNode(mode, code), loop)
 
 
