@@ -4,8 +4,9 @@ rclpy's native teardown (the Fast DDS entities' destruction) can block for ever 
 Python while it holds the GIL.  Then no Python code runs again in the process: not a
 watchdog thread, not a signal handler, not os._exit.  So the bound is kept by the C library:
 two POSIX timers whose expiry runs a C function in a thread of its own (SIGEV_THREAD), one
-calling warnx() with the warning line, the next _exit() with the node's own exit code.
-Neither needs the interpreter, and a process that ends in time never hears of them.
+calling _exit() with the node's own exit code, the other, a little earlier, warnx() with
+the warning line.  Neither needs the interpreter, and a process that ends in time never
+hears of them.
 """
 
 from __future__ import annotations
@@ -40,10 +41,6 @@ class _Itimerspec(ctypes.Structure):
     _fields_ = [("interval", _Timespec), ("value", _Timespec)]
 
 
-# What the timers' threads read after arm() has returned: it must outlive the interpreter.
-_held: list[object] = []
-
-
 def warning(name: str, code: int, seconds: float) -> str:
     return (f"[{name}] warning: rclpy's teardown did not return within {seconds:g} s after "
             f"the node's work was delivered; exiting with its code ({code}) without it")
@@ -60,19 +57,22 @@ def arm(name: str, code: int, seconds: float) -> None:
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         timers = _Timers(libc)
+        leave, warn = _address(libc._exit), _address(libc.warnx)
         progname = ctypes.c_void_p.in_dll(libc, "program_invocation_short_name")
-        line, _, text = warning(name, code, seconds).partition(": ")
+        libc.strdup.restype = ctypes.c_void_p
     except (OSError, AttributeError, ValueError):
         faulthandler.dump_traceback_later(seconds, exit=True)
         return
-    # warnx() prints "<program name>: <text>": the program name becomes the line's head.
-    head = ctypes.create_string_buffer(line.encode())
-    message = ctypes.create_string_buffer(text.replace("%", "%%").encode())
-    _held.extend([head, message, timers])
-    progname.value = ctypes.addressof(head)
-    if not (timers.start(_address(libc.warnx), ctypes.addressof(message), seconds)
-            and timers.start(_address(libc._exit), code & 0xFF, seconds + EXIT_AFTER_LINE)):
+    if not timers.start(leave, code & 0xFF, seconds + EXIT_AFTER_LINE):
         faulthandler.dump_traceback_later(seconds, exit=True)
+        return
+    # warnx() prints "<program name>: <text>", so the line's head becomes the program's
+    # name.  Both strings are C's own copies: the interpreter may be gone when they are read.
+    head, _, text = warning(name, code, seconds).partition(": ")
+    progname.value = libc.strdup(head.encode())
+    message = libc.strdup(text.replace("%", "%%").encode())
+    if progname.value and message:
+        timers.start(warn, message, seconds)
 
 
 def _address(function: ctypes._NamedFuncPointer) -> int:
@@ -89,7 +89,6 @@ class _Timers:
                                 ctypes.POINTER(ctypes.c_void_p)]
         self.settime.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.POINTER(_Itimerspec),
                                  ctypes.c_void_p]
-        self.ids: list[ctypes.c_void_p] = []
 
     def start(self, function: int, argument: int, after: float) -> bool:
         """Once, `after` s from now, call the C function at `function` with `argument`, in
@@ -98,7 +97,6 @@ class _Timers:
         timer = ctypes.c_void_p()
         if self.create(CLOCK_MONOTONIC, ctypes.byref(event), ctypes.byref(timer)) != 0:
             return False
-        self.ids.append(timer)
         whole = int(after)
         when = _Itimerspec(value=_Timespec(whole, int((after - whole) * 1e9)))
         return bool(self.settime(timer, 0, ctypes.byref(when), None) == 0)
