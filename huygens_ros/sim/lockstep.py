@@ -451,15 +451,16 @@ class ClockProcess:
         kicks: list[Kick] = []
         motion: list[list[Arc]] = []
         moved = False
-        p = self.pendulum
         self.waiting_on = -1
         while self.state != ClockState.DONE:
-            k = p.next_kick_time() if self.state == ClockState.RUNNING else INF
-            tau, sender = (self.pending[0][0], self.pending[0][1]) if self.pending else (INF, -1)
-            is_kick = k <= tau
-            t = k if is_kick else tau
+            t, is_kick, sender = self.next_event()
             end = self.end
             if end is not None and t > end:
+                # The core takes every event at or before the end: a knock not yet heard
+                # may still land by then (on a stopped clock too).
+                if not self._safe(end, False, self.n):
+                    self.waiting_at = end
+                    break
                 self._finish(end, motion)
                 break
             if t == INF or t > self.horizon:
@@ -467,34 +468,60 @@ class ClockProcess:
             if not self._safe(t, is_kick, sender):
                 self.waiting_at = t
                 break
-            if is_kick:
-                self._record(t)
-                p.kick()
-                kicks.append(Kick(stamp_ns(t), t, self.leads_at(t)))
-                self._remember(self.i, kicks[-1].stamp)
-                self._after_kick(t)
-                self._changed()
-                self._unsent_kicks += 1
-                if self._unsent_kicks >= self.motion_every or self.state != ClockState.RUNNING:
-                    self._flush(motion)
-            else:
-                _, _, dv = heapq.heappop(self.pending)
-                self._record(t)
-                p.impulse(t, dv)
-                if self.state != ClockState.RUNNING:
-                    self._flush(motion)
+            self.take(t, is_kick, kicks, motion)
             moved = True
-            if self.i == 0 and self.periods and self.end is None and self._quiet():
-                # At rest by friction with nothing on its way: the core ends the run so too.
-                self.end = self.periods * self.reference_period
-                self._urgent = True
-            self._dirty = True
-        status = None
-        if self._dirty and (quiet or self._status_due(kicks, moved)):
-            status = self.make_status()
-            self._dirty = self._urgent = False
-            self._last_promise = status.promise
-        return kicks, motion, status
+        return kicks, motion, self.status_due(kicks, moved, quiet=quiet)
+
+    def next_event(self) -> tuple[float, bool, int]:
+        """(time, whether a kick, sender of the knock or -1) of my earliest event: kicks
+        before knocks at one instant, knocks by sender (the core's order)."""
+        k = self.pendulum.next_kick_time() if self.state == ClockState.RUNNING else INF
+        if self.pending:
+            tau, sender = self.pending[0][0], self.pending[0][1]
+            if tau < k:
+                return tau, False, sender
+        return k, True, -1
+
+    def take(self, t: float, is_kick: bool, kicks: list[Kick], motion: list[list[Arc]]) -> None:
+        """Take my earliest event (at t), appending what it sends to `kicks` and `motion`;
+        whether it is safe is the caller's to know."""
+        p = self.pendulum
+        if is_kick:
+            self._record(t)
+            p.kick()
+            kicks.append(Kick(stamp_ns(t), t, self.leads_at(t)))
+            self._remember(self.i, kicks[-1].stamp)
+            self._after_kick(t)
+            self._changed()
+            self._unsent_kicks += 1
+            if self._unsent_kicks >= self.motion_every or self.state != ClockState.RUNNING:
+                self._flush(motion)
+        else:
+            _, _, dv = heapq.heappop(self.pending)
+            self._record(t)
+            p.impulse(t, dv)
+            if self.state != ClockState.RUNNING:
+                self._flush(motion)
+        if self.i == 0 and self.periods and self.end is None and self._quiet():
+            # At rest by friction with nothing on its way: the core ends the run so too.
+            self.end = self.periods * self.reference_period
+            self._urgent = True
+        self._dirty = True
+
+    def finish(self, motion: list[list[Arc]]) -> None:
+        """The run's end has come (no event of mine is left at or before it)."""
+        assert self.end is not None
+        self._finish(self.end, motion)
+
+    def status_due(self, kicks: list[Kick], moved: bool, *, quiet: bool) -> Status | None:
+        """The status to send after a step that sent `kicks` (and `moved`, took any event),
+        or None if none is due (see step)."""
+        if not (self._dirty and (quiet or self._status_due(kicks, moved))):
+            return None
+        status = self.make_status()
+        self._dirty = self._urgent = False
+        self._last_promise = status.promise
+        return status
 
     def _status_due(self, kicks: list[Kick], moved: bool) -> bool:
         if self._urgent:

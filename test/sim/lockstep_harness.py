@@ -22,12 +22,14 @@ def run_in_process(
     order: Sequence[int] | None = None,
     implicit: bool = True,
     counts: dict[str, int] | None = None,
+    processes: list[ClockProcess] | None = None,
 ) -> list[list[int]]:
     """Drive N ClockProcesses by passing their messages around in one process.
 
     For tests: the message order is scrambled by `order` (which clock gets to step
     next), yet the impacts must come out identical to the whole-run core's.
-    Returns each clock's impact stamps; `counts` (if given) gets the messages sent.
+    Returns each clock's impact stamps; `counts` (if given) gets the messages sent,
+    `processes` (if given) the clocks' processes as they ended.
     A clock is stepped with quiet=True only after a whole round in which nothing moved,
     as a node is after its quiet time.
     """
@@ -39,6 +41,8 @@ def run_in_process(
                      motion=False, wall_delay=delay if implicit else None)
         for i in range(n)
     ]
+    if processes is not None:
+        processes.extend(procs)
     stamps: list[list[int]] = [[] for _ in range(n)]
     # What each clock has yet to hear: (sender, stamp) impacts and statuses, in order.
     inbox: list[list[tuple[int, int] | Status]] = [[] for _ in range(n)]

@@ -30,7 +30,7 @@ from huygens_ros.sim.params import (
     WallParams,
 )
 from huygens_ros.sim.pendulum import INF, NOISE_CAP, TWO_PI, Pendulum
-from huygens_ros.sim.wall import simulate, stamp_ns
+from huygens_ros.sim.wall import Wall, simulate, stamp_ns
 
 _rng = np.random.default_rng(0)
 # Which clock steps next: scrambled prefixes before the round robin (None: round robin only).
@@ -397,6 +397,27 @@ def test_runs_ending_among_three_delayed_clocks_equal_the_core() -> None:
         ref = core_stamps(clocks, wall, periods=periods, seed=seed)
         for order in (None, [1, 1, 1, 2, 0], [2, 1, 0]):
             assert lockstep(clocks, wall, periods=periods, seed=seed, order=order) == ref
+
+
+@pytest.mark.parametrize("mode", ["hold", "run_down"])
+@pytest.mark.parametrize("who", [0, 1])
+def test_every_knock_before_the_end_is_taken(mode: StopMode, who: int) -> None:
+    """A clock whose own next event lies past the run's end still takes the knocks that
+    reach it by then (the core takes every event at or before the end): a stopped clock
+    is knocked until the end, and every clock ends in the core's state."""
+    clocks = paper_pair(1.5e-4)
+    clocks[who] = replace(clocks[who], stop_at_period=40, stop_mode=mode)
+    clocks.append(ClockParams(omega=PAPER_OMEGA, initial_phase=1.0, noise=PAPER_RHO))
+    wall = WallParams.from_positions([0.0, 0.3, 0.6], PAPER_ALPHA)
+    core = Wall(clocks, wall, seed=3)
+    core.run(periods=80)
+    for order in ORDERS:
+        procs: list[ClockProcess] = []
+        run_in_process(clocks, wall.alpha.tolist(), wall.delay.tolist(), seed=3, periods=80,
+                       order=order, processes=procs)
+        for p, q in zip(procs, core.pendulums, strict=True):
+            assert (p.pendulum.t, p.pendulum.position_velocity()) == (
+                q.t, q.position_velocity()), order
 
 
 # -- the wall's common noise ------------------------------------------------------------------
