@@ -25,6 +25,7 @@ from huygens_ros.nodes.watch import Watcher, foreign, publish_identity, went_bac
 from huygens_ros.ros import cdr, convert, parameters, qos, topics
 from huygens_ros.ros.clock_setup import clock_setup
 from huygens_ros.sim.lockstep import ClockProcess, ClockState, Kick, Status
+from huygens_ros.sim.motion import Arc
 from huygens_ros.sim.pendulum import INF
 
 
@@ -180,6 +181,11 @@ class ClockNode(Node):
         """Take what is safe, publish it; returns the kicks and the status it sent."""
         self.proc.horizon = horizon
         kicks, motion, status = self.proc.step(quiet=quiet)
+        self.send(kicks, motion, status)
+        return kicks, status
+
+    def send(self, kicks: list[Kick], motion: list[list[Arc]], status: Status | None) -> None:
+        """Publish what a step of this clock's process produced."""
         me = self.names[self.me]
         # The peers wait for the impact and the status; the rest is off their critical path.
         for k in kicks:
@@ -193,7 +199,6 @@ class ClockNode(Node):
             self.pub_motion.publish(convert.motion_msg(arcs))
         self.kicks_sent += len(kicks)
         self.motion_sent += len(motion)
-        return kicks, status
 
     def on_shutdown(self) -> None:
         flush_publishers((self.pub_impact, self.pub_status, self.pub_motion, self.pub_clock))

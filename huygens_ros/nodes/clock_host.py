@@ -7,9 +7,13 @@ rclpy has no intra-process path, so the host hands each clock's impacts and stat
 the other clocks of the process itself, and reads the wire once for all of them: one
 subscription per topic of the clocks of other processes (none when every clock is
 here), one watch on their liveliness, one ack.  Clocks of one process cannot die apart,
-so they do not watch each other.  Between the passes of its clocks the host also hands
-each one the others' current status (a snapshot costs nothing in process), which is what
-the lockstep protocol asks of the wire only when a peer waits.
+so they do not watch each other.
+
+A host that holds every clock of the run steps them as one wall in the core's event order
+(sim/subwall.py): no protocol among them, flow control and pacing as for each clock.
+A host of some of them steps each by the lockstep protocol, handing each the others'
+current status between the passes (a snapshot costs nothing in process), which is what
+the protocol asks of the wire only when a peer waits.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from huygens_ros.nodes.common import drain, flush_publishers, run_node, spin
 from huygens_ros.nodes.watch import Watcher, foreign, went_back
 from huygens_ros.ros import cdr, convert, qos, topics
 from huygens_ros.sim.lockstep import ClockState, Kick, Status
+from huygens_ros.sim.subwall import SubWall
 
 HOST_PREFIX = "clock_host_"
 
@@ -98,6 +103,8 @@ class ClockHost(Node):
         self._stale: set[int] = set()  # clocks whose latest state misses impacts they heard
         self._worked_at = -1
         self.remote = [j for j in range(n) if j not in self.here]
+        self.subwall: SubWall | None = None  # every clock here: see start
+        self._by_index: list[ClockNode] = []
         self.watcher = Watcher(self, self.names, me=None, lease=first.lease,
                                loss_timeout=first.loss_timeout, done=self._peer_done,
                                spoke=self._peer_spoke)
@@ -239,6 +246,24 @@ class ClockHost(Node):
                 self._step(c, wall_start, quiet)
             quiet = False
 
+    # -- every clock here: one wall ----------------------------------------------------------
+    def start(self) -> None:
+        """Every clock has spoken: with all of the run's here, they run as one wall."""
+        if not self.remote:
+            self.subwall = SubWall([c.proc for c in self.clocks])
+            self._by_index = [self.here[j] for j in range(len(self.names))]
+
+    def work_wall(self, wall_start: float, *, quiet: bool) -> bool:
+        """About a period of the wall (a kick per clock), published clock by clock;
+        True if more could be taken at once (flow control and pacing allow it)."""
+        assert self.subwall is not None
+        horizon = min(c.horizon(wall_start) for c in self.clocks)
+        sent = self.subwall.step(horizon=horizon, kicks=len(self.clocks), quiet=quiet)
+        for c, s in zip(self._by_index, sent, strict=True):
+            if s.moved or s.status is not None:
+                c.send(s.kicks, s.motion, s.status)
+        return not self.subwall.done and self.subwall.blocked_at() <= horizon
+
     @property
     def done(self) -> bool:
         return all(c.proc.done for c in self.clocks)
@@ -280,6 +305,7 @@ def loop(host: ClockHost, executor) -> int:  # noqa: ANN001
             missing = [host.names[j] for j in host.remote if proc.status[j] is None]
             log.error(f"peers never spoke: {', '.join(missing)}")
             return 3
+    host.start()
     wall_start = time.monotonic()
     log.info(f"{', '.join(host.names[c.me] for c in host.clocks)} running")
     for c in host.clocks:
@@ -291,7 +317,12 @@ def loop(host: ClockHost, executor) -> int:  # noqa: ANN001
         host.watch_peers(executor)
         if host.refused is not None:
             raise ForeignMessageError(host.refused)
-        host.work(wall_start, quiet=quiet)
+        if host.subwall is not None and host.work_wall(wall_start, quiet=quiet):
+            spin(executor, host, 0.0)  # an ack or a service call, if one waits
+            quiet = False
+            continue
+        if host.subwall is None:
+            host.work(wall_start, quiet=quiet)
         if host.done:
             break
         spin(executor, host, host.quiet if not quiet or paced else 0.05)
