@@ -42,15 +42,41 @@ class UsageError(HuygensError):
     """Bad command-line arguments (exit code 2)."""
 
 
-# Each clock is a node; alone in its process (the default) it is an rclpy participant of
-# its own (~80 MB, ~0.5 s to start) and a period costs N^2 messages between the clocks.
-# `--per-process K` hosts K clocks per process (composition, nodes/clock_host.py): their
-# messages to each other stay in the process.  32 clocks run on two cores either way.
+# Each clock is a node; alone in its process it is an rclpy participant of its own (~80 MB,
+# ~0.5 s to start) and a period costs N^2 messages between the clocks.  `--per-process K`
+# hosts K clocks per process (composition, nodes/clock_host.py): their messages to each
+# other stay in the process, and a host of every clock runs them as one exact sub-wall.
+# `auto` (the default) keeps the paper's pair apart, one process per clock as ROS users
+# expect of two nodes (and a clock can be stopped or killed on its own), and hosts every
+# clock of a larger wall in one process.
 MAX_CLOCKS = 32
+ALL_IN_ONE_FROM = 3  # clocks: `auto` hosts this many or more in one process
 INT64_MAX = 2**63 - 1
 _count = cli_args.integer(0)
 _clocks = cli_args.integer(2, MAX_CLOCKS, " (each clock is a node)")
-_per_process = cli_args.integer(1, MAX_CLOCKS, " (clocks per process)")
+_per_process_k = cli_args.integer(1, MAX_CLOCKS, " (clocks per process)")
+
+
+def _per_process(text: str) -> int:
+    """K, or `auto` (0 here; see per_process)."""
+    if text == "auto":
+        return 0
+    try:
+        return _per_process_k(text)
+    except argparse.ArgumentTypeError as e:
+        raise argparse.ArgumentTypeError(f"{e} (or auto)") from None
+
+
+def per_process(args: argparse.Namespace) -> int:
+    """Clocks per process: K as given; `auto`: one each for the pair and over several
+    hosts (--nodes: each host knows only its own), else every clock in one."""
+    if args.per_process:
+        return int(args.per_process)
+    if args.nodes is not None or args.clocks < ALL_IN_ONE_FROM:
+        return 1
+    return int(args.clocks)
+
+
 _rate = cli_args.number(0.0, " (0 = as fast as possible)")
 _offset = cli_args.number(0.0, " s")
 
@@ -91,8 +117,9 @@ def parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="start the clocks, photogate and analyzer")
     run.add_argument("--config", type=Path, help="ROS 2 parameter file (sections per node)")
     run.add_argument("--clocks", type=_clocks, default=2, help=f"2..{MAX_CLOCKS}")
-    run.add_argument("--per-process", type=_per_process, default=1, metavar="K",
-                     help="clocks per process (composition; default 1: each its own)")
+    run.add_argument("--per-process", type=_per_process, default=0, metavar="K",
+                     help="clocks per process (composition), or auto (the default): each "
+                     f"clock its own for 2, all in one from {ALL_IN_ONE_FROM}")
     run.add_argument("--periods", type=_count, default=1000,
                      help="stop after clock_1 completes N periods (0 = until Ctrl-C)")
     run.add_argument("--record", type=Path, help="record an MCAP bag into this new directory")
@@ -453,10 +480,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         _check_output("--summary", args.summary, directory=False)
     names = [n for n in nodes if n.startswith("clock_")]
     local_clocks = [n for n in names if n in local]
-    if args.nodes is not None and args.per_process > 1:
+    k = per_process(args)
+    if args.nodes is not None and k > 1:
         raise UsageError("--per-process with --nodes: not supported (each host's clocks must "
                          "know every other clock process of the run)")
-    hosts = clock_processes(local_clocks, args.per_process)
+    hosts = clock_processes(local_clocks, k)
     exes = {p: ("clock" if len(c) == 1 else "clock_host") for p, c in hosts.items()}
     exes |= {"photogate": "photogate", "analyzer": "analyzer"}
     # The clocks end together (lockstep), the photogate once it has seen them end; only

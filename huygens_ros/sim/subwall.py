@@ -120,11 +120,18 @@ class SubWall:
         return out
 
     def _hand_kick(self, i: int, stamp: int) -> None:
-        procs = self.procs
+        procs, keys = self.procs, self._key
         for j in self._others[i]:
             procs[j].on_impact(i, stamp)
         for j in self._moves[i]:
-            self._requeue(j)
+            # The knock is j's earliest event only if it comes before j's queued one (a
+            # kick at the same instant comes first): nothing else of j has changed.
+            key = keys[j]
+            if key is not None:
+                tau = procs[j].pending[0][0]
+                if tau < key[0]:
+                    keys[j] = key = (tau, 1, j)
+                    heapq.heappush(self._heap, key)
 
     def _hand_state(self, p: ClockProcess) -> None:
         """A stop or the run's end, handed over as the clock's status would carry it."""

@@ -54,4 +54,27 @@ def test_the_clock_cap_is_32() -> None:
     with pytest.raises(SystemExit):
         rig.parser().parse_args(["run", "--clocks", "33"])
     args = rig.parser().parse_args(["run", "--clocks", "32"])
-    assert args.clocks == 32 and args.per_process == 1
+    assert args.clocks == 32 and rig.per_process(args) == 32
+
+
+def _per_process(*argv: str) -> int:
+    return rig.per_process(rig.parser().parse_args(["run", *argv]))
+
+
+def test_by_default_the_pair_runs_apart_and_more_clocks_together() -> None:
+    """The paper's pair: each clock its own process (a clock can be stopped or killed on
+    its own); from three clocks on, every clock in one process (one exact sub-wall)."""
+    assert _per_process() == 1
+    assert _per_process("--clocks", "2", "--per-process", "auto") == 1
+    assert _per_process("--clocks", "3") == 3
+    assert _per_process("--clocks", "16") == 16
+    assert _per_process("--clocks", "16", "--per-process", "1") == 1
+    assert _per_process("--clocks", "16", "--per-process", "5") == 5
+    # Over several hosts each clock is its own process (a host knows only its own).
+    assert _per_process("--clocks", "4", "--nodes", "clock_1", "--domain-id", "7") == 1
+
+
+@pytest.mark.parametrize("bad", ["0", "33", "all", "-1", ""])
+def test_a_bad_per_process_is_refused(bad: str) -> None:
+    with pytest.raises(SystemExit):
+        rig.parser().parse_args(["run", "--per-process", bad])

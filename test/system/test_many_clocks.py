@@ -57,7 +57,8 @@ def test_sixteen_lone_clocks_start_without_a_false_loss(
         rigs: StartRig, tmp_path: Path) -> None:
     """18 processes starting at once on two cores: leases lapse while they start, and
     no clock may be declared lost for that (it was, at t = 0.000 s)."""
-    _exact_run(rigs, tmp_path, "--clocks", "16", "--periods", "12", timeout=240)
+    _exact_run(rigs, tmp_path, "--clocks", "16", "--per-process", "1", "--periods", "12",
+               timeout=240)
 
 
 def test_the_exactness_check_can_fail(tmp_path: Path) -> None:
