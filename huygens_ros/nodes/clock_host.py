@@ -36,6 +36,7 @@ from huygens_ros.sim.lockstep import ClockState, Kick, Status
 from huygens_ros.sim.subwall import SubWall
 
 HOST_PREFIX = "clock_host_"
+SPIN_EVERY = 0.005  # s of wall time: a sub-wall free to run looks for callbacks this often
 
 
 def host_name(clocks: Sequence[str]) -> str:
@@ -312,14 +313,20 @@ def loop(host: ClockHost, executor) -> int:  # noqa: ANN001
         c.get_logger().info(f"{host.names[c.me]} running: omega = {c.params.omega:.6g} rad/s")
     paced = host.clocks[0].rate > 0.0
     quiet = False
+    next_spin = 0.0
     while not host.done:
         before = host.callbacks
         host.watch_peers(executor)
         if host.refused is not None:
             raise ForeignMessageError(host.refused)
         if host.subwall is not None and host.work_wall(wall_start, quiet=quiet):
-            spin(executor, host, 0.0)  # an ack or a service call, if one waits
             quiet = False
+            now = time.monotonic()
+            if now >= next_spin:
+                # An ack or a service call, if one waits: not after every step, since on a
+                # busy machine even an empty spin may cost the process its time slice.
+                spin(executor, host, 0.0)
+                next_spin = now + SPIN_EVERY
             continue
         if host.subwall is None:
             host.work(wall_start, quiet=quiet)
