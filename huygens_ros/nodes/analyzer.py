@@ -232,7 +232,7 @@ class AnalyzerNode(Node):
         self.last_impact[k] = stamp  # a clock publishes its kicks in time order
         self._write(topics.IMPACTS, stamp, raw)
         self._heard(k, "an impact of it arrived after the loss")
-        self.clocks.on_impact(k)
+        self.clocks.on_impact(k, stamp / 1e9)
         self.analysis.add_impact(name, stamp / 1e9)
         self.order.running(k, stamp / 1e9)
         self._advance()

@@ -29,6 +29,7 @@ class ClockProgress:
         self.motion = [0] * n  # motion messages taken
         self.motion_end = [0.0] * n  # sim time (s) the latest of them reaches
         self.impacts = [0] * n
+        self.impact_end = [0.0] * n  # sim time (s) of the latest impact taken
 
     def on_status(self, k: int, s: Status) -> Status | None:
         """Clock k's latest status; returns the one it replaces."""
@@ -42,8 +43,11 @@ class ClockProgress:
         if end is not None:
             self.motion_end[k] = end
 
-    def on_impact(self, k: int) -> None:
+    def on_impact(self, k: int, t: float | None = None) -> None:
+        """An impact of clock k (kicked at sim time `t`, if the caller tracks it)."""
         self.impacts[k] += 1
+        if t is not None:
+            self.impact_end[k] = t
 
     def lose(self, k: int) -> None:
         self.lost[k] = True
@@ -75,10 +79,18 @@ class ClockProgress:
         until_motion: a stopped clock is still going until all the motion it announced is
         in (the photogate makes crossings from it); else only running clocks go.
         """
-        live = [self.motion_end[k] for k, s in enumerate(self.status) if not self.lost[k] and (
+        live = [self._mark(k, s) for k, s in enumerate(self.status) if not self.lost[k] and (
             s is None or s.state == ClockState.RUNNING
             or (until_motion and self.motion[k] < s.motion))]
         return min(live) if live else self.end
+
+    def _mark(self, k: int, s: Status | None) -> float:
+        """How far clock k is in.  A running clock's motion ends at a kick, whose impact
+        comes with it; a node that hears the impacts counts only as far as those have come:
+        lost ones are repaired later in a burst, which the flow lead must bound too."""
+        if self.counts_impacts and (s is None or s.state == ClockState.RUNNING):
+            return min(self.motion_end[k], self.impact_end[k])
+        return self.motion_end[k]
 
     @property
     def end(self) -> float:

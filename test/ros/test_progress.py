@@ -56,6 +56,33 @@ def test_finished_when_every_clock_is_all_in_or_lost() -> None:
     assert not c.finished()
 
 
+def test_the_watermark_waits_for_a_running_clocks_impacts() -> None:
+    """Its motion in but its impacts behind (lost on the way, to be repaired): acking the
+    motion would let the clocks run on, and the repair would come as one burst, more than
+    a reader that keeps the last DEPTH holds (16 clocks in one process lost 6,000 so)."""
+    c = ClockProgress(2, counts_impacts=True)
+    for k in range(2):
+        c.on_status(k, status(ClockState.RUNNING, index=k))
+        c.on_motion(k, 10.0)
+        c.on_impact(k, 10.0)
+    assert c.watermark(until_motion=False) == 10.0
+    c.on_motion(1, 20.0)
+    c.on_impact(1, 12.0)
+    c.on_motion(0, 20.0)
+    assert c.watermark(until_motion=False) == 10.0  # clock_1's impacts stop at 10 s
+    c.on_impact(0, 20.0)
+    assert c.watermark(until_motion=False) == 12.0
+    # A stopped clock kicks no more, its motion runs on: its impacts hold nothing back.
+    c.on_status(0, status(ClockState.STOPPED, motion=2))
+    c.on_motion(0, 30.0)
+    c.on_impact(1, 20.0)
+    assert c.watermark(until_motion=True) == 20.0
+    # Nor for a node that does not hear them (the photogate).
+    gate = ClockProgress(1, counts_impacts=False)
+    gate.on_motion(0, 5.0)
+    assert gate.watermark(until_motion=False) == 5.0
+
+
 def test_watermark_is_the_least_of_the_clocks_still_going() -> None:
     c = ClockProgress(3, counts_impacts=False)
     for k, end in enumerate((7.0, 4.0, 9.0)):
