@@ -321,7 +321,8 @@ def analyzer(p: Pattern) -> None:
                 raise SystemExit(1)
         else:
             idle_since = time.monotonic()
-        now = int(min(motion_done) * per_motion)
+        # As the analyzer's watermark: as far as the motion and the impacts have come.
+        now = min(int(min(motion_done) * per_motion), counts.get(topics.IMPACTS, 0) // p.clocks)
         for _ in range(now - seen_periods):
             for t in outputs:
                 for _ in range(out_spread[t].take()):
