@@ -188,11 +188,18 @@ def _scene_params(args: argparse.Namespace, clock_1: dict[str, object]) -> dict[
 
 def _live(args: argparse.Namespace, nodes: dict[str, dict[str, object]], order: list[str],
           exes: dict[str, str]) -> tuple[str, ...]:
-    """--live: the live view's node, started first so it sees every topic appear; it
-    serves until the run is over (the nodes that serve so)."""
+    """--live: the live view, in the analyzer's process where this host runs one (it has
+    most of the graph's messages already, as foxglove_bridge composed into their
+    container); else in a node of its own, started first so it sees every topic appear,
+    serving until the run is over (the nodes that serve so, returned)."""
     if args.live is None:
         return ()
     _check_listen(args.live_address, args.live)
+    if "analyzer" in order:
+        nodes["analyzer"] |= {"live_port": args.live, "live_address": args.live_address}
+        with _culprit("analyzer"):
+            parameters.check(parameters.ANALYZER, nodes["analyzer"])
+        return ()
     nodes["live"] = {"port": args.live, "address": args.live_address}
     with _culprit("live"):
         parameters.check(parameters.LIVE, nodes["live"])

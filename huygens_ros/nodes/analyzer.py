@@ -59,6 +59,7 @@ SCENE_GRACE = 10.0
 
 if TYPE_CHECKING:
     from huygens_ros.bag.writer import BagWriter
+    from huygens_ros.nodes.live import LiveBridge
 
 
 class AnalyzerNode(Node):
@@ -85,6 +86,8 @@ class AnalyzerNode(Node):
         # are not the clocks, and their silence means nothing.
         self.playback = bool(self.expect)
         self.analysis = Analyzer(self.names, window=self.window, predictions=predictions)
+        self.live = self._make_live(values.integer("live_port"), values.text("live_address"),
+                                    sim_time=values.flag("use_sim_time"))
         self._make_recording(lease)
         self._make_publishers()
         self.clocks = ClockProgress(n, counts_impacts=True)
@@ -108,6 +111,19 @@ class AnalyzerNode(Node):
         self.reported = False
         self.started = time.monotonic()
         self.progress_due = Every(2.0, first=self.started + 2.0)
+        if self.live is not None:
+            self.live.host(self.taps, self.pubs)
+
+    def _make_live(self, port: int, address: str, *, sim_time: bool) -> LiveBridge | None:
+        """The live view composed into this process (as foxglove_bridge into a container):
+        what this node reads and publishes reaches the viewers without another DDS reader
+        or a publisher woken for them; the rest of the graph through DDS.  Made before
+        the bag, so a port it cannot listen on leaves no file behind."""
+        if port < 0:
+            return None
+        from huygens_ros.nodes.live import LiveBridge
+
+        return LiveBridge(self, address=address, port=port, sim_time=sim_time)
 
     def _make_publishers(self) -> None:
         data = qos.data_qos()
@@ -201,6 +217,8 @@ class AnalyzerNode(Node):
         watched analyzer a sixth of its time as messages (a live view watches them)."""
         if self.listeners.get(topic, 1):
             self.pubs[topic].handle.publish_raw(raw)
+        if self.live is not None:
+            self.live.offer(topic, raw)
         self.counts[topic] = self.counts.get(topic, 0) + 1
         if self.bag is not None and not self.bag.closed:
             self.bag.write(topic, t_ns, raw)
@@ -209,8 +227,12 @@ class AnalyzerNode(Node):
         if self.listeners.get(topic, 1):
             self.pubs[topic].publish(msg)
         self.counts[topic] = self.counts.get(topic, 0) + 1
-        if self.bag is not None and not self.bag.closed:
-            self.bag.write(topic, t_ns, serialize_message(msg))
+        recording = self.bag is not None and not self.bag.closed
+        raw = serialize_message(msg) if recording or self.live is not None else b""
+        if self.live is not None:
+            self.live.offer(topic, raw)
+        if self.bag is not None and recording:
+            self.bag.write(topic, t_ns, raw)
 
     # -- inputs -----------------------------------------------------------------------------
     def _sender(self, topic: str, name: str, stamp: int, last: list[int]) -> int:
@@ -262,7 +284,8 @@ class AnalyzerNode(Node):
                 self._publish(topics.LOCKED, convert.bool_msg(out.value), convert.ns_round(out.t))
                 continue
             topic = topics.period(out.clock) if out.kind == "period" else topics.delay(out.clock)
-            if self.bag is None and not self.listeners.get(topic, 1):
+            if (self.bag is None and not self.listeners.get(topic, 1)
+                    and not (self.live is not None and self.live.wants(topic))):
                 self.counts[topic] = self.counts.get(topic, 0) + 1  # no one to hear or keep it
                 continue
             self._publish_raw(topic, cdr.pack_float64(out.value), convert.ns_round(out.t))
@@ -490,6 +513,8 @@ class AnalyzerNode(Node):
             if self.bag is not None and not self.bag.closed:
                 self.bag.close()
             self.bag = None
+            if self.live is not None:
+                self.live.close()
             self.taps.destroy()
 
 
@@ -498,6 +523,8 @@ def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
     idle_since = None
     while not node.finished():
         got = node.taps.take()
+        if node.live is not None:
+            node.live.poll()
         # Events (a lost clock, a new listener) come through the executor: when idle, or
         # every 10 ms when busy (an empty spin_once is not free: docs/SPEED.md).  Neither waits
         # long for the other; flow control gives the analyzer 100 s of slack.
@@ -520,6 +547,8 @@ def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
         node.tick()
     node.taps.take()  # a tick that overtook the last status on the wire still counts
     summary = node.finish()
+    if node.live is not None:
+        node.live.send()  # while its readers get the last messages, so do the viewers
     flush_publishers(node.pubs.values(), seconds=1.0)
     if not summary["exact"]:
         node.get_logger().error(f"this run is not the exact model's: {summary['reason']}")

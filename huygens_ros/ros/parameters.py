@@ -247,6 +247,12 @@ ANALYZER: tuple[Param, ...] = (
     Param("expect_counts", "string", "{}", "playback: messages the player will send, per "
           "topic ({} = live)", launcher=True, check=_is_json_object,
           valid="a JSON object"),
+    Param("live_port", "integer", -1, "serve the graph over the Foxglove WebSocket "
+          "protocol on this TCP port (the live view, in this process)",
+          range=Range(-1, 65535), note="-1 = no live view, 0 = any free port", launcher=True),
+    Param("live_address", "string", "127.0.0.1", "address the live view binds (loopback "
+          "unless asked otherwise)", launcher=True,
+          check=lambda v: isinstance(v, str) and bool(v), valid="an IP address or host name"),
     USE_SIM_TIME,
 )
 
