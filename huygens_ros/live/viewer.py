@@ -23,15 +23,20 @@ MESSAGE_DATA = 1  # binary opcode of a message frame: op, subscription id, log t
 
 
 class Viewer:
-    """Subscribes to the advertised topics `wanted` accepts, as they appear."""
+    """Subscribes to the advertised topics `wanted` accepts, as they appear; `keep`: keeps
+    every payload, not only the last."""
 
     def __init__(self, url: str, *, wanted: Callable[[str], bool] = lambda _t: True,
-                 subprotocol: str = OLD_NAME, connect_timeout: float = 30.0) -> None:
+                 subprotocol: str = OLD_NAME, connect_timeout: float = 30.0,
+                 keep: bool = False) -> None:
         self.url = url
         self.wanted = wanted
         self.subprotocol = subprotocol
         self.connect_timeout = connect_timeout
         self.topics: dict[int, str] = {}  # channel id -> topic
+        self.channels: dict[str, dict[str, Any]] = {}  # topic -> its advertisement
+        self.keep = keep
+        self.payloads: dict[str, list[bytes]] = {}
         self.counts: dict[str, int] = {}
         self.last: dict[str, tuple[int, bytes]] = {}  # topic -> (log time ns, payload)
         self.selected: str | None = None
@@ -90,6 +95,7 @@ class Viewer:
         subs = []
         for channel in msg["channels"]:
             self.topics[channel["id"]] = channel["topic"]
+            self.channels[channel["topic"]] = channel
             if self.wanted(channel["topic"]):
                 sid = len(self._subs) + 1
                 self._subs[sid] = channel["topic"]
@@ -104,6 +110,8 @@ class Viewer:
         if topic is not None:
             self.counts[topic] = self.counts.get(topic, 0) + 1
             self.last[topic] = (log_time, bytes(msg[13:]))
+            if self.keep:
+                self.payloads.setdefault(topic, []).append(bytes(msg[13:]))
 
 
 def main(argv: list[str] | None = None) -> int:

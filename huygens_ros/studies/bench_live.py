@@ -110,7 +110,8 @@ def main(argv: list[str] | None = None) -> int:
             results[name].append(run_once(args.periods, config, wanted, live))
     floor = max(r["periods_per_s"] for r in results["none"])
     cpu_floor = min(r["cpu_ms_per_period"] for r in results["none"])
-    print("rig CPU: every process of the run, the live node's included; the viewer's apart")
+    print("rig CPU: every process of the run, the live view's included (in the analyzer's "
+          "process); the viewer's apart")
     print(f"{'case':24} {'best periods/s':>15} {'vs none':>8} {'rig CPU ms/per.':>16} "
           f"{'vs none':>8} {'viewer ms/per.':>15} {'viewer got':>11}")
     for name, rs in results.items():

@@ -63,10 +63,16 @@ def test_scene_is_planned_with_the_clocks_wall_and_recorded() -> None:
     assert "scene" not in plain and "scene" not in plain_info  # old bags' metadata as before
 
 
-def test_live_binds_loopback_unless_asked() -> None:
-    order: list[str] = ["analyzer"]
-    nodes: dict[str, dict[str, object]] = {}
+def test_live_binds_loopback_unless_asked_in_the_analyzer_where_one_runs() -> None:
+    order: list[str] = ["analyzer", "photogate"]
+    nodes: dict[str, dict[str, object]] = {"analyzer": {"clocks": 2}}
     exes: dict[str, str] = {}
+    assert rig._live(_args("--live", "0"), nodes, order, exes) == ()
+    assert nodes["analyzer"] == {"clocks": 2, "live_port": 0, "live_address": "127.0.0.1"}
+    assert order == ["analyzer", "photogate"] and "live" not in nodes and not exes
+    # No analyzer here (a playback, a host of a split run): a live node of its own.
+    order, nodes = ["player"], {}
     assert rig._live(_args("--live", "0"), nodes, order, exes) == ("live",)
     assert nodes["live"] == {"port": 0, "address": "127.0.0.1"} and order[0] == "live"
+    assert exes == {"live": "live"}
     assert rig._live(_args(), {}, [], {}) == ()
