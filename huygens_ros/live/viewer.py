@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import os
 import struct
@@ -43,12 +44,19 @@ class Viewer:
         self.error: str | None = None
         self._subs: dict[int, str] = {}  # subscription id -> topic
         self._stop = threading.Event()
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._ws: object | None = None
         self.connected = threading.Event()
         self._thread = threading.Thread(target=lambda: asyncio.run(self._run()), daemon=True)
         self._thread.start()
 
     def close(self) -> None:
         self._stop.set()
+        loop, ws = self._loop, self._ws
+        if loop is not None and ws is not None:
+            # Its read, waiting for the next message, ends with the connection.
+            with contextlib.suppress(RuntimeError):  # the loop has ended already
+                loop.call_soon_threadsafe(ws.close)  # type: ignore[attr-defined]
         self._thread.join(timeout=10)
 
     def __enter__(self) -> Viewer:
@@ -73,13 +81,13 @@ class Viewer:
         if ws is None:
             return
         self.selected = ws.selected_subprotocol
+        self._loop, self._ws = asyncio.get_running_loop(), ws
         self.connected.set()
         try:
+            # One read a message and no timer: a viewer that costs little measures the
+            # server, not itself (close() ends the read by closing the connection).
             while not self._stop.is_set():
-                try:
-                    msg = await asyncio.wait_for(ws.read_message(), 0.2)
-                except TimeoutError:
-                    continue
+                msg = await ws.read_message()
                 if msg is None:
                     return
                 if isinstance(msg, str):

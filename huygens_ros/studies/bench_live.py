@@ -6,7 +6,7 @@ turns; each timed as `bench graph` times it (from the clocks' start to the summa
 its CPU time counted (all its processes and the viewer's: a figure other work on the
 machine leaves alone, unlike the rate).
 The viewer is a Foxglove WebSocket client (huygens_ros/live/viewer.py) in a process of its
-own at the live node's niceness, as a person's viewer yields to the run.
+own at niceness 10 (as the scene), as a person's viewer yields to the run.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ def free_port() -> int:
         return port
 
 
-VIEWER_NICE = 10  # as the live node: a person's viewer yields to the run
+VIEWER_NICE = 10  # as the scene: a person's viewer yields to the run
 
 
 def _viewer(port: int, wanted: list[str] | None) -> subprocess.Popen[str]:
