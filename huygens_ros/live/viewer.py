@@ -1,26 +1,30 @@
 """A minimal Foxglove WebSocket viewer: it subscribes as Foxglove does and keeps what it
 receives (for the live benchmark and the tests; people use Foxglove or Lichtblick).
 
-Runs its own event loop on a thread; tornado's WebSocket client (a dask dependency).
+A WebSocket client of its own (RFC 6455 over a plain socket, on a thread): it reads
+frames many at a time and costs a few microseconds a message, so the benchmark measures
+the server, not its viewer.
 """
 
 from __future__ import annotations
 
 import argparse
-import asyncio
-import contextlib
+import base64
 import json
 import os
+import socket
 import struct
 import sys
 import threading
 import time
 from collections.abc import Callable
 from typing import Any
+from urllib.parse import urlsplit
 
 from huygens_ros.live.subprotocol import OLD_NAME
 
 MESSAGE_DATA = 1  # binary opcode of a message frame: op, subscription id, log time, payload
+TEXT, BINARY, CLOSE, PING, PONG, CONTINUATION = 1, 2, 8, 9, 10, 0
 
 
 class Viewer:
@@ -44,19 +48,22 @@ class Viewer:
         self.error: str | None = None
         self._subs: dict[int, str] = {}  # subscription id -> topic
         self._stop = threading.Event()
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._ws: object | None = None
+        self._sock: socket.socket | None = None
+        self._pending = b""  # what came after the handshake's answer
+        self._sending = threading.Lock()  # whole frames, from either thread
         self.connected = threading.Event()
-        self._thread = threading.Thread(target=lambda: asyncio.run(self._run()), daemon=True)
+        self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
     def close(self) -> None:
         self._stop.set()
-        loop, ws = self._loop, self._ws
-        if loop is not None and ws is not None:
-            # Its read, waiting for the next message, ends with the connection.
-            with contextlib.suppress(RuntimeError):  # the loop has ended already
-                loop.call_soon_threadsafe(ws.close)  # type: ignore[attr-defined]
+        sock = self._sock
+        if sock is not None:
+            try:
+                self._send(sock, CLOSE, struct.pack(">H", 1000))  # a normal closure
+                sock.shutdown(socket.SHUT_RDWR)  # ends the read under way
+            except OSError:
+                pass
         self._thread.join(timeout=10)
 
     def __enter__(self) -> Viewer:
@@ -65,39 +72,108 @@ class Viewer:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    async def _run(self) -> None:
-        from tornado.websocket import websocket_connect
+    # -- the connection -------------------------------------------------------------------
+    def _run(self) -> None:
+        sock = self._connect()
+        if sock is None:
+            return
+        try:
+            self._read(sock)
+        except (OSError, ValueError) as e:
+            if not self._stop.is_set():
+                self.error = f"connection lost: {e}"
+        finally:
+            sock.close()
 
+    def _connect(self) -> socket.socket | None:
+        parts = urlsplit(self.url)
+        host, port = parts.hostname or "127.0.0.1", parts.port or 80
         deadline = time.monotonic() + self.connect_timeout
-        ws = None
-        while ws is None and not self._stop.is_set():
+        while not self._stop.is_set():
             try:
-                ws = await websocket_connect(self.url, subprotocols=[self.subprotocol])
+                sock = socket.create_connection((host, port), timeout=10)
             except OSError as e:
                 if time.monotonic() > deadline:
                     self.error = f"cannot connect to {self.url}: {e}"
-                    return
-                await asyncio.sleep(0.1)
-        if ws is None:
-            return
-        self.selected = ws.selected_subprotocol
-        self._loop, self._ws = asyncio.get_running_loop(), ws
-        self.connected.set()
-        try:
-            # One read a message and no timer: a viewer that costs little measures the
-            # server, not itself (close() ends the read by closing the connection).
-            while not self._stop.is_set():
-                msg = await ws.read_message()
-                if msg is None:
-                    return
-                if isinstance(msg, str):
-                    await self._control(ws, json.loads(msg))
-                elif msg[0] == MESSAGE_DATA:
-                    self._data(msg)
-        finally:
-            ws.close()
+                    return None
+                time.sleep(0.1)
+                continue
+            try:
+                rest = self._handshake(sock, f"{host}:{port}", parts.path or "/")
+            except (OSError, ValueError) as e:
+                sock.close()
+                self.error = f"{self.url}: {e}"
+                return None
+            sock.settimeout(None)
+            self._sock, self._pending = sock, rest
+            self.connected.set()
+            return sock
+        return None
 
-    async def _control(self, ws: object, msg: dict[str, Any]) -> None:
+    def _handshake(self, sock: socket.socket, where: str, path: str) -> bytes:
+        key = base64.b64encode(os.urandom(16)).decode()
+        sock.sendall((f"GET {path} HTTP/1.1\r\nHost: {where}\r\nUpgrade: websocket\r\n"
+                      f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
+                      f"Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: "
+                      f"{self.subprotocol}\r\n\r\n").encode())
+        raw = b""
+        while b"\r\n\r\n" not in raw:
+            data = sock.recv(4096)
+            if not data:
+                raise ValueError("closed during the handshake")
+            raw += data
+        head, _, rest = raw.partition(b"\r\n\r\n")
+        lines = head.decode("latin-1").split("\r\n")
+        if " 101 " not in lines[0] + " ":
+            raise ValueError(f"refused: {lines[0]}")
+        for line in lines[1:]:
+            name, _, value = line.partition(":")
+            if name.strip().lower() == "sec-websocket-protocol":
+                self.selected = value.strip()
+        return rest
+
+    def _read(self, sock: socket.socket) -> None:
+        buf = bytearray(self._pending)
+        pieces: list[bytes] = []  # a fragmented message so far
+        kind = 0
+        while not self._stop.is_set():
+            at = 0
+            while (frame := _frame(buf, at)) is not None:
+                opcode, fin, start, end = frame
+                at = end
+                if opcode == CLOSE:
+                    return
+                if opcode == PING:
+                    self._send(sock, PONG, bytes(buf[start:end]))
+                    continue
+                if opcode == PONG:
+                    continue
+                if opcode != CONTINUATION:
+                    kind, pieces = opcode, []
+                    if fin:  # the usual case: a message in one frame
+                        self._message(sock, kind, bytes(buf[start:end]))
+                        continue
+                pieces.append(bytes(buf[start:end]))
+                if fin:
+                    self._message(sock, kind, b"".join(pieces))
+            del buf[:at]
+            data = sock.recv(1 << 20)
+            if not data:
+                return
+            buf += data
+
+    def _message(self, sock: socket.socket, kind: int, payload: bytes) -> None:
+        if kind == TEXT:
+            self._control(sock, json.loads(payload))
+        elif kind == BINARY and payload[:1] == bytes([MESSAGE_DATA]):
+            self._data(payload)
+
+    def _send(self, sock: socket.socket, opcode: int, payload: bytes) -> None:
+        with self._sending:
+            sock.sendall(_encode(opcode, payload))
+
+    # -- the protocol ---------------------------------------------------------------------
+    def _control(self, sock: socket.socket, msg: dict[str, Any]) -> None:
         if msg.get("op") != "advertise":
             return
         subs = []
@@ -109,17 +185,54 @@ class Viewer:
                 self._subs[sid] = channel["topic"]
                 subs.append({"id": sid, "channelId": channel["id"]})
         if subs:
-            await ws.write_message(json.dumps(  # type: ignore[attr-defined]
-                {"op": "subscribe", "subscriptions": subs}))
+            text = json.dumps({"op": "subscribe", "subscriptions": subs})
+            self._send(sock, TEXT, text.encode())
 
     def _data(self, msg: bytes) -> None:
         sid, log_time = struct.unpack_from("<IQ", msg, 1)
         topic = self._subs.get(sid)
         if topic is not None:
             self.counts[topic] = self.counts.get(topic, 0) + 1
-            self.last[topic] = (log_time, bytes(msg[13:]))
+            self.last[topic] = (log_time, msg[13:])
             if self.keep:
-                self.payloads.setdefault(topic, []).append(bytes(msg[13:]))
+                self.payloads.setdefault(topic, []).append(msg[13:])
+
+
+def _frame(buf: bytearray, at: int) -> tuple[int, bool, int, int] | None:
+    """(opcode, final, payload start, payload end) of the frame at `at`, if all there (a
+    server's frames are not masked)."""
+    if len(buf) - at < 2:
+        return None
+    b0, b1 = buf[at], buf[at + 1]
+    size, head = b1 & 0x7F, 2
+    if size == 126:
+        if len(buf) - at < 4:
+            return None
+        size, head = struct.unpack_from(">H", buf, at + 2)[0], 4
+    elif size == 127:
+        if len(buf) - at < 10:
+            return None
+        size, head = struct.unpack_from(">Q", buf, at + 2)[0], 10
+    if b1 & 0x80:
+        raise ValueError("a masked frame from the server")
+    start = at + head
+    if len(buf) < start + size:
+        return None
+    return b0 & 0x0F, bool(b0 & 0x80), start, start + size
+
+
+def _encode(opcode: int, payload: bytes) -> bytes:
+    """One final frame from the client, masked as a client's must be."""
+    mask = os.urandom(4)
+    n = len(payload)
+    if n < 126:
+        head = struct.pack(">BB", 0x80 | opcode, 0x80 | n)
+    elif n < 1 << 16:
+        head = struct.pack(">BBH", 0x80 | opcode, 0x80 | 126, n)
+    else:
+        head = struct.pack(">BBQ", 0x80 | opcode, 0x80 | 127, n)
+    masked = bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+    return head + mask + masked
 
 
 def main(argv: list[str] | None = None) -> int:
