@@ -15,6 +15,7 @@ from __future__ import annotations
 import re
 import socket
 import threading
+import time
 from collections.abc import Callable
 
 SDK_NAME = "foxglove.sdk.v1"
@@ -56,6 +57,8 @@ class SubprotocolFront:
         self.sock = socket.create_server((host, port), reuse_port=False)
         self.port: int = self.sock.getsockname()[1]
         self._closed = threading.Event()
+        self._relays: list[threading.Thread] = []
+        self.last_down = 0.0  # monotonic s: when the server last sent a viewer something
         self._thread = threading.Thread(target=self._accept, name="foxglove-front", daemon=True)
         self._thread.start()
 
@@ -67,13 +70,25 @@ class SubprotocolFront:
             pass
         self.sock.close()
 
+    def wait_quiet(self, quiet: float, *, within: float) -> None:
+        """Wait until the server has sent the viewers nothing for `quiet` s (or `within`
+        s have passed): what it holds has gone out.  No viewer, no wait."""
+        deadline = time.monotonic() + within
+        while any(r.is_alive() for r in self._relays):
+            now = time.monotonic()
+            if now - self.last_down >= quiet or now >= deadline:
+                return
+            time.sleep(min(quiet, deadline - now) / 4)
+
     def _accept(self) -> None:
         while not self._closed.is_set():
             try:
                 client, _ = self.sock.accept()
             except OSError:
                 return
-            threading.Thread(target=self._serve, args=(client,), daemon=True).start()
+            relay = threading.Thread(target=self._serve, args=(client,), daemon=True)
+            self._relays = [r for r in self._relays if r.is_alive()] + [relay]
+            relay.start()
 
     def _serve(self, client: socket.socket) -> None:
         try:
@@ -88,11 +103,14 @@ class SubprotocolFront:
                     client.sendall(rewrite_response(answer) + rest)
                 up = threading.Thread(target=_pump, args=(client, server), daemon=True)
                 up.start()
-                _pump(server, client)
+                _pump(server, client, on_data=self._sent)
                 up.join()
         except (OSError, ValueError) as e:
             if not self._closed.is_set():
                 self.on_error(f"viewer connection: {e}")
+
+    def _sent(self) -> None:
+        self.last_down = time.monotonic()
 
     @staticmethod
     def _head(sock: socket.socket) -> tuple[bytes, bytes]:
@@ -107,11 +125,13 @@ class SubprotocolFront:
         return parts
 
 
-def _pump(src: socket.socket, dst: socket.socket) -> None:
+def _pump(src: socket.socket, dst: socket.socket,
+          on_data: Callable[[], None] = lambda: None) -> None:
     """Copy until either side closes, then close the other way too."""
     try:
         while data := src.recv(65536):
             dst.sendall(data)
+            on_data()
     except OSError:
         pass
     finally:

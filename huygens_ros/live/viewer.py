@@ -250,8 +250,9 @@ def main(argv: list[str] | None = None) -> int:
     import resource
 
     own = resource.getrusage(resource.RUSAGE_SELF)
-    print(json.dumps({"counts": viewer.counts, "selected": viewer.selected,
-                      "error": viewer.error, "cpu": own.ru_utime + own.ru_stime}))
+    print(json.dumps({"counts": viewer.counts, "advertised": sorted(viewer.channels),
+                      "selected": viewer.selected, "error": viewer.error,
+                      "cpu": own.ru_utime + own.ru_stime}))
     return 0
 
 

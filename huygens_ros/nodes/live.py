@@ -35,6 +35,12 @@ from huygens_ros.nodes.common import RawTaps, declare_parameters, run_node, spin
 from huygens_ros.ros import cdr, parameters, qos, topics
 
 TIME_EVERY = 0.05  # s (wall) between time broadcasts to the viewers
+CLOSE_DRAIN = 5.0  # s: at most, for the viewers' connections to take the last messages
+QUIET = 0.2  # s without a byte to a viewer: the server has sent what it held
+# Messages the server holds for a viewer before it drops the oldest: a batch is every
+# message of a poll's interval, longer when the host is held up, and none may be lost to
+# a burst (the SDK's own default is a thousand or so).
+BACKLOG = 1 << 16
 SCAN = 0.5  # s between looks at the graph for new topics, unless told otherwise
 # s (wall): how often a busy host looks at the viewers' requests and the graph, and
 # hands the messages received meanwhile to the server, all at once: one wake-up of the
@@ -44,6 +50,7 @@ POLL_EVERY = 0.02
 
 Raw = Callable[[bytes], None]
 Log = Callable[[bytes, int], None]  # a channel's own log(bytes, log time ns)
+Request = tuple[str, str, int]  # ("subscribe" or "unsubscribe", topic, channel id)
 
 
 class LiveBridge:
@@ -64,12 +71,12 @@ class LiveBridge:
         self.node = node
         self.scan = scan
         self.sim_time = sim_time
-        self.requests: queue.SimpleQueue[tuple[str, str]] = queue.SimpleQueue()
+        self.requests: queue.SimpleQueue[Request] = queue.SimpleQueue()
         self.server = foxglove.start_server(
             name="huygens_ros", host="127.0.0.1", port=0,
             capabilities=[Capability.Time] if sim_time else [],
             server_listener=_Listener(self.requests),  # type: ignore[arg-type]
-            supported_encodings=["cdr"])
+            supported_encodings=["cdr"], message_backlog_size=BACKLOG)
         try:
             self.front = SubprotocolFront(address, port, self.server.port,
                                           on_error=self._debug)
@@ -148,7 +155,10 @@ class LiveBridge:
             log(raw, t_ns)
 
     def close(self) -> None:
+        """The viewers get what was sent before (the server drops what it still holds when
+        stopped): once the server has been quiet a moment, or CLOSE_DRAIN s at most."""
         self.send()
+        self.front.wait_quiet(QUIET, within=CLOSE_DRAIN)
         self.front.close()
         self.server.stop()
         for topic in list(self.teeing):
@@ -199,11 +209,11 @@ class LiveBridge:
     def serve_requests(self) -> None:
         while True:
             try:
-                what, topic = self.requests.get_nowait()
+                what, topic, channel_id = self.requests.get_nowait()
             except queue.Empty:
                 return
-            if topic not in self.channels:
-                continue
+            if topic not in self.channels or self.channels[topic].id() != channel_id:
+                continue  # a closed channel's (the server also unsubscribes its viewers)
             before = self.watched.get(topic, 0)
             self.watched[topic] = max(0, before + (1 if what == "subscribe" else -1))
             if topic == topics.CLOCK and self.sim_time and not self._hosted(topic):
@@ -341,14 +351,14 @@ def _replace(taps: RawTaps, handle: Any,
 class _Listener:
     """The SDK calls these on its own thread: they only queue the request for the loop."""
 
-    def __init__(self, requests: queue.SimpleQueue[tuple[str, str]]) -> None:
+    def __init__(self, requests: queue.SimpleQueue[Request]) -> None:
         self.requests = requests
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
-        self.requests.put(("subscribe", channel.topic))
+        self.requests.put(("subscribe", channel.topic, channel.id))
 
     def on_unsubscribe(self, client: Any, channel: Any) -> None:
-        self.requests.put(("unsubscribe", channel.topic))
+        self.requests.put(("unsubscribe", channel.topic, channel.id))
 
 
 def _message_class(msgtype: str) -> type:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
+from types import SimpleNamespace
 from typing import Any
 
 import pytest
@@ -91,3 +92,70 @@ def test_the_hosts_messages_reach_a_viewer_in_process_and_its_readers_come_back(
     finally:
         bridge.close()
         taps.destroy()
+
+
+def test_a_late_word_on_a_closed_channel_leaves_its_successor_watched(host: Any) -> None:
+    """A topic that left the graph and came back has a new channel; the server says a
+    viewer left the old one (closed) on its own thread, perhaps after the viewer has
+    subscribed to the new one: that word is not about the new one."""
+    from std_msgs.msg import Float64
+
+    from huygens_ros.nodes.common import RawTaps
+    from huygens_ros.nodes.live import LiveBridge, _Listener
+    from huygens_ros.ros import topics
+
+    pub = host.create_publisher(Float64, VALUE, qos.data_qos())
+    taps = RawTaps(host)
+    bridge = LiveBridge(host, address="127.0.0.1", port=0)
+    bridge.host(taps, {VALUE: pub})
+    try:
+        until("the topic's channel", lambda: VALUE in bridge.channels, bridge.poll)
+        server = _Listener(bridge.requests)
+        old = bridge.channels[VALUE]
+        server.on_subscribe(None, SimpleNamespace(topic=VALUE, id=old.id()))
+        bridge.serve_requests()
+        assert bridge.wants(VALUE)
+        bridge._unadvertise(VALUE)
+        bridge._advertise(VALUE, topics.FLOAT64)
+        new = bridge.channels[VALUE]
+        assert new.id() != old.id()
+        server.on_subscribe(None, SimpleNamespace(topic=VALUE, id=new.id()))
+        server.on_unsubscribe(None, SimpleNamespace(topic=VALUE, id=old.id()))
+        bridge.serve_requests()
+        assert bridge.wants(VALUE)
+        server.on_unsubscribe(None, SimpleNamespace(topic=VALUE, id=new.id()))
+        bridge.serve_requests()
+        assert not bridge.wants(VALUE)
+    finally:
+        bridge.close()
+        taps.destroy()
+
+
+def test_what_the_host_sent_before_closing_reaches_the_viewer_burst_and_all(
+        host: Any) -> None:
+    """The run's last messages (its summary) are handed over as the host ends: closing
+    waits for the server and the front to pass on what they hold (bounded); and a burst
+    (a host held up for a while sends it all in one batch) is not thinned."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64
+
+    from huygens_ros.nodes.common import RawTaps
+    from huygens_ros.nodes.live import LiveBridge
+
+    pub = host.create_publisher(Float64, VALUE, qos.data_qos())
+    taps = RawTaps(host)
+    bridge = LiveBridge(host, address="127.0.0.1", port=0)
+    bridge.host(taps, {VALUE: pub})
+    with Viewer(f"ws://127.0.0.1:{bridge.port}", wanted=lambda t: t == VALUE) as viewer:
+        try:
+            until("the viewer to watch", lambda: bridge.wants(VALUE), bridge.poll)
+            sent = 5000
+            for k in range(sent):
+                bridge.offer(VALUE, serialize_message(Float64(data=float(k))))
+        finally:
+            bridge.close()
+            taps.destroy()
+        deadline = time.monotonic() + 30
+        while viewer.counts.get(VALUE, 0) < sent and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert viewer.counts.get(VALUE, 0) == sent
