@@ -1,0 +1,161 @@
+"""The live view composed into a node (the analyzer's case): what its host reads raw and
+what it publishes reach a viewer in-process, the bytes unchanged; a latched topic's last
+message reaches a late viewer as its DDS reader would get it; and once nobody watches,
+the host's readers are its own again.  Real rclpy, a real SDK server, a real client."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from types import SimpleNamespace
+from typing import Any
+
+import pytest
+
+from huygens_ros.live.subprotocol import SDK_NAME
+from huygens_ros.live.viewer import Viewer
+from huygens_ros.ros import qos
+from huygens_ros.ros.env import DomainLease, ros_defaults
+
+pytest.importorskip("foxglove")
+ros_defaults()  # loopback only, as every entry point
+
+SAID, VALUE, OTHER = "/host/said", "/host/value", "/other/count"
+
+
+def until(what: str, check: Callable[[], bool], poll: Callable[[], object],
+          timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not check():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+        poll()
+        time.sleep(0.01)
+
+
+@pytest.fixture
+def host() -> Iterator[Any]:
+    import rclpy
+
+    lease = DomainLease()
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=lease.domain_id)
+    node = rclpy.create_node("host", context=ctx)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        lease.release()
+
+
+def test_the_hosts_messages_reach_a_viewer_in_process_and_its_readers_come_back(
+        host: Any) -> None:
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64, Int64, String
+
+    from huygens_ros.nodes.common import RawTaps
+    from huygens_ros.nodes.live import LiveBridge
+
+    own = {SAID: host.create_publisher(String, SAID, qos.latched_qos()),
+           VALUE: host.create_publisher(Float64, VALUE, qos.data_qos())}
+    other = host.create_publisher(Int64, OTHER, qos.data_qos())  # another writer's topic
+    taps = RawTaps(host)
+    heard: list[bytes] = []
+    taps.add(Int64, OTHER, heard.append, qos.data_qos())
+    bridge = LiveBridge(host, address="127.0.0.1", port=0)
+    bridge.host(taps, own)
+    said = serialize_message(String(data="before any viewer watched"))
+    bridge.offer(SAID, said)
+    try:
+        with Viewer(f"ws://127.0.0.1:{bridge.port}", keep=True, subprotocol=SDK_NAME,
+                    wanted=lambda t: t in (SAID, VALUE, OTHER)) as viewer:
+            until("the viewer to watch the host's topics",
+                  lambda: all(bridge.wants(t) for t in (SAID, VALUE)) and OTHER in
+                  bridge.serving, bridge.poll)
+            until("the latched message", lambda: SAID in viewer.payloads, bridge.poll)
+            assert viewer.payloads[SAID] == [said]
+
+            value = serialize_message(Float64(data=0.25))
+            bridge.offer(VALUE, value)
+            until("the publisher's matching", lambda: taps.matched(OTHER), bridge.poll)
+            other.publish(Int64(data=7))
+            until("the other writer's message", lambda: bool(heard), taps.take)
+            until("both at the viewer", lambda: VALUE in viewer.payloads
+                  and OTHER in viewer.payloads, bridge.poll)
+            assert viewer.payloads[VALUE] == [value]
+            assert viewer.payloads[OTHER] == heard  # the bytes the host's reader took
+            assert not bridge.taps.taps  # no reader of its own for what the host has
+        until("the viewer to be gone", lambda: not bridge.serving, bridge.poll)
+        assert not bridge.wants(VALUE)
+        assert [cb for _, _, cb in taps.taps] == [heard.append]  # the host's own again
+    finally:
+        bridge.close()
+        taps.destroy()
+
+
+def test_a_late_word_on_a_closed_channel_leaves_its_successor_watched(host: Any) -> None:
+    """A topic that left the graph and came back has a new channel; the server says a
+    viewer left the old one (closed) on its own thread, perhaps after the viewer has
+    subscribed to the new one: that word is not about the new one."""
+    from std_msgs.msg import Float64
+
+    from huygens_ros.nodes.common import RawTaps
+    from huygens_ros.nodes.live import LiveBridge, _Listener
+    from huygens_ros.ros import topics
+
+    pub = host.create_publisher(Float64, VALUE, qos.data_qos())
+    taps = RawTaps(host)
+    bridge = LiveBridge(host, address="127.0.0.1", port=0)
+    bridge.host(taps, {VALUE: pub})
+    try:
+        until("the topic's channel", lambda: VALUE in bridge.channels, bridge.poll)
+        server = _Listener(bridge.requests)
+        old = bridge.channels[VALUE]
+        server.on_subscribe(None, SimpleNamespace(topic=VALUE, id=old.id()))
+        bridge.serve_requests()
+        assert bridge.wants(VALUE)
+        bridge._unadvertise(VALUE)
+        bridge._advertise(VALUE, topics.FLOAT64)
+        new = bridge.channels[VALUE]
+        assert new.id() != old.id()
+        server.on_subscribe(None, SimpleNamespace(topic=VALUE, id=new.id()))
+        server.on_unsubscribe(None, SimpleNamespace(topic=VALUE, id=old.id()))
+        bridge.serve_requests()
+        assert bridge.wants(VALUE)
+        server.on_unsubscribe(None, SimpleNamespace(topic=VALUE, id=new.id()))
+        bridge.serve_requests()
+        assert not bridge.wants(VALUE)
+    finally:
+        bridge.close()
+        taps.destroy()
+
+
+def test_what_the_host_sent_before_closing_reaches_the_viewer_burst_and_all(
+        host: Any) -> None:
+    """The run's last messages (its summary) are handed over as the host ends: closing
+    waits for the server and the front to pass on what they hold (bounded); and a burst
+    (a host held up for a while sends it all in one batch) is not thinned."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64
+
+    from huygens_ros.nodes.common import RawTaps
+    from huygens_ros.nodes.live import LiveBridge
+
+    pub = host.create_publisher(Float64, VALUE, qos.data_qos())
+    taps = RawTaps(host)
+    bridge = LiveBridge(host, address="127.0.0.1", port=0)
+    bridge.host(taps, {VALUE: pub})
+    with Viewer(f"ws://127.0.0.1:{bridge.port}", wanted=lambda t: t == VALUE) as viewer:
+        try:
+            until("the viewer to watch", lambda: bridge.wants(VALUE), bridge.poll)
+            sent = 5000
+            for k in range(sent):
+                bridge.offer(VALUE, serialize_message(Float64(data=float(k))))
+        finally:
+            bridge.close()
+            taps.destroy()
+        deadline = time.monotonic() + 30
+        while viewer.counts.get(VALUE, 0) < sent and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert viewer.counts.get(VALUE, 0) == sent
