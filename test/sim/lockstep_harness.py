@@ -8,8 +8,20 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
+
 from huygens_ros.sim.lockstep import ClockProcess, Status, check_delays
-from huygens_ros.sim.params import ClockParams
+from huygens_ros.sim.params import PAPER_OMEGA, ClockParams, WallParams
+
+
+def delayed_trio(rng: np.random.Generator) -> tuple[list[ClockParams], WallParams, int, int]:
+    """Clock 3 by clock 1, clock 2 far away, noisy and slightly detuned: a knock from 3
+    reaches 1 long before any word of it reaches 2.  (clocks, wall, periods, seed)."""
+    clocks = [ClockParams(omega=PAPER_OMEGA * (1 + rng.uniform(-0.01, 0.01)),
+                          initial_phase=rng.uniform(0, 2 * np.pi), noise=0.3)
+              for _ in range(3)]
+    wall = WallParams.from_positions([0.0, 600.0, 1.0], float(rng.uniform(0.01, 0.05)))
+    return clocks, wall, int(rng.integers(5, 40)), int(rng.integers(0, 1000))
 
 
 def run_in_process(

@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from lockstep_harness import run_in_process
+from lockstep_harness import delayed_trio, run_in_process
 
 from huygens_ros.errors import ParameterError
 from huygens_ros.sim.lockstep import (
@@ -389,11 +389,7 @@ def test_runs_ending_among_three_delayed_clocks_equal_the_core() -> None:
     any word of it reaches 2, yet 2 must stop exactly where the run ends (randomised)."""
     rng = np.random.default_rng(12)
     for _ in range(60):
-        clocks = [ClockParams(omega=PAPER_OMEGA * (1 + rng.uniform(-0.01, 0.01)),
-                              initial_phase=rng.uniform(0, 2 * np.pi), noise=0.3)
-                  for _ in range(3)]
-        wall = WallParams.from_positions([0.0, 600.0, 1.0], float(rng.uniform(0.01, 0.05)))
-        periods, seed = int(rng.integers(5, 40)), int(rng.integers(0, 1000))
+        clocks, wall, periods, seed = delayed_trio(rng)
         ref = core_stamps(clocks, wall, periods=periods, seed=seed)
         for order in (None, [1, 1, 1, 2, 0], [2, 1, 0]):
             assert lockstep(clocks, wall, periods=periods, seed=seed, order=order) == ref

@@ -8,6 +8,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
+from lockstep_harness import delayed_trio
 
 from huygens_ros.errors import ParameterError
 from huygens_ros.sim.lockstep import ClockProcess, ClockState, Status
@@ -156,11 +157,7 @@ def test_ends_among_delayed_clocks_are_the_core() -> None:
     """Clock 3 by clock 1, clock 2 far away: the last knocks land at or before the end."""
     rng = np.random.default_rng(12)
     for _ in range(25):
-        clocks = [ClockParams(omega=PAPER_OMEGA * (1 + rng.uniform(-0.01, 0.01)),
-                              initial_phase=rng.uniform(0, 2 * np.pi), noise=0.3)
-                  for _ in range(3)]
-        wall = WallParams.from_positions([0.0, 600.0, 1.0], float(rng.uniform(0.01, 0.05)))
-        periods, seed = int(rng.integers(5, 40)), int(rng.integers(0, 1000))
+        clocks, wall, periods, seed = delayed_trio(rng)
         ref = core_stamps(clocks, wall, periods=periods, seed=seed)
         got = by_subwall(clocks, wall, periods=periods, seed=seed, kicks=2)
         assert got.stamps == ref
