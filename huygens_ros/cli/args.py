@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 
 def integer(minimum: int, maximum: int | None = None, note: str = "") -> Callable[[str], int]:
@@ -65,3 +65,13 @@ def add_view_options(p: argparse.ArgumentParser, *, scene: bool) -> None:
                    f"({DEFAULT_LIVE_PORT})")
     p.add_argument("--live-address", default="127.0.0.1", metavar="ADDRESS",
                    help="address the live view binds (default 127.0.0.1: this machine only)")
+
+
+def parse(parser: argparse.ArgumentParser,
+          argv: Sequence[str] | None) -> argparse.Namespace | int:
+    """The parsed arguments, or the exit code argparse chose once it has printed its usage
+    line or its help: a subcommand returns that code instead of exiting."""
+    try:
+        return parser.parse_args(None if argv is None else list(argv))
+    except SystemExit as exc:
+        return int(exc.code) if isinstance(exc.code, int) else 2

@@ -107,11 +107,9 @@ def compare(data: Path, twin: Path, out: Path, *, window: int = DEFAULT_WINDOW,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = parser()
-    try:
-        args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
-    except SystemExit as exc:  # argparse printed its usage line
-        return int(exc.code) if isinstance(exc.code, int) else 2
+    args = cli_args.parse(parser(), argv)
+    if isinstance(args, int):
+        return args
     code, rows = staging.run_command(
         PROG, lambda: compare(args.data, args.twin, args.out, window=args.window),
         interrupted="nothing written")

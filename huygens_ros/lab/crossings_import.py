@@ -86,11 +86,9 @@ def _describe(c: cleaning.CleanClock) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = parser()
-    try:
-        args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
-    except SystemExit as exc:  # argparse printed its usage line
-        return int(exc.code) if isinstance(exc.code, int) else 2
+    args = cli_args.parse(parser(), argv)
+    if isinstance(args, int):
+        return args
     code, done = staging.run_command(PROG, lambda: import_files(
         args.files, args.out, max_gap=args.max_gap, window=args.window),
         interrupted="no bag written")

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from huygens_ros.bag import BagReader, deserialize, open_bag
+from huygens_ros.cli import args as cli_args
 from huygens_ros.errors import BagError
 from huygens_ros.ros import cdr
 from huygens_ros.ros.topics import (
@@ -82,11 +83,9 @@ def _positive_int(text: str) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns 0, 1 for a bag (or output) problem, 2 for bad arguments."""
-    parser = _parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # argparse has printed its usage line already
-        return int(exc.code) if isinstance(exc.code, int) else 2
+    args = cli_args.parse(_parser(), argv)
+    if isinstance(args, int):
+        return args
     try:
         report(Path(args.bag), out=args.out, cycles=args.cycles)
     except BagError as exc:

@@ -190,11 +190,10 @@ def run_calibrate(args: argparse.Namespace) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = parser()
-    try:
-        args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
-    except SystemExit as exc:
-        return int(exc.code) if isinstance(exc.code, int) else 2
+    args = cli_args.parse(parser(), argv)
+    if isinstance(args, int):
+        return args
+
     def work() -> None:
         _check(args)
         if args.validate:
