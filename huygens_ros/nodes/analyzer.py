@@ -48,7 +48,17 @@ from huygens_ros.nodes.watch import Watcher, foreign, parsed, went_back
 from huygens_ros.ros import cdr, convert, parameters, qos, topics
 from huygens_ros.ros.gate_status import GateStatus
 from huygens_ros.ros.peers import Verdict
-from huygens_ros.ros.progress import Acks, ClockProgress, Every, missing, progress_line, shortfall
+from huygens_ros.ros.progress import (
+    REFRESH,
+    Acks,
+    ClockProgress,
+    Every,
+    Refresh,
+    Stall,
+    missing,
+    progress_line,
+    shortfall,
+)
 from huygens_ros.sim.lockstep import ClockState
 from huygens_ros.view import markers, scene
 
@@ -111,6 +121,9 @@ class AnalyzerNode(Node):
         self.reported = False
         self.started = time.monotonic()
         self.progress_due = Every(2.0, first=self.started + 2.0)
+        self.stall = Stall(limit=values.number("stall_timeout"), now=self.started)
+        self.ack_refresh = Refresh(REFRESH, now=self.started)
+        self.ack_ns: int | None = None  # the latest ack sent
         if self.live is not None:
             self.live.host(self.taps, self.pubs)
 
@@ -442,13 +455,33 @@ class AnalyzerNode(Node):
             self.get_logger().info(progress_line(
                 kicks=self.clocks.impacts[0], sim=self.clocks.end, elapsed=now - self.started,
                 delay=self.analysis.last_delay))
+        self.stall.saw(self.latest_ns, now)
+        if self.ack_ns is not None and self.stall.idle(now) >= REFRESH \
+                and self.ack_refresh.due(now):
+            self._ack(self.ack_ns, now)
         if not self._moved or not self._player_matched():
             return
         self._moved = False
         mark = self.watermark()
         if self.acks.due(mark):
-            ns = convert.ns_ceil(mark)
-            self._publish(topics.ACK, convert.int_msg(ns), ns)
+            self._ack(convert.ns_ceil(mark), now)
+
+    def _ack(self, ns: int, now: float) -> None:
+        self._publish(topics.ACK, convert.int_msg(ns), ns)
+        self.ack_ns = ns
+        self.ack_refresh.sent(now)
+
+    def waiting_for(self) -> str:
+        """What the run waits for, as far as this node can tell."""
+        parts = self.clocks.behind(self.names)
+        if self.with_photogate and self.photogate_paces and not self.playback:
+            mark = "no status yet" if self.gate is None else \
+                f"crossings to t = {self.gate.mark_ns / 1e9:.3f} s"
+            parts.append(f"photogate ({mark})")
+        if self.expect:
+            parts.append(f"the player ({shortfall(self.missing())})")
+        ack = "none" if self.ack_ns is None else f"t = {self.ack_ns / 1e9:.3f} s"
+        return f"{'; '.join(parts) or 'nothing named'}; last ack {ack}"
 
     def _player_matched(self) -> bool:
         """Playback: every topic the player will send has matched this reader.  The player
@@ -545,6 +578,15 @@ def loop(node: AnalyzerNode, executor) -> int:  # noqa: ANN001
         else:
             idle_since = None
         node.tick()
+        if node.stall.warn_due(now):
+            node.get_logger().warning(f"no new data for {node.stall.idle(now):.0f} s: "
+                                      f"waiting for {node.waiting_for()}")
+        if node.stall.over(now):
+            node.get_logger().error(
+                f"run stalled: no new data for {node.stall.limit:.0f} s although no node "
+                f"is known dead (stall_timeout); waiting for {node.waiting_for()}")
+            node.finish(complete=False)
+            return 1
     node.taps.take()  # a tick that overtook the last status on the wire still counts
     summary = node.finish()
     if node.live is not None:

@@ -24,6 +24,7 @@ from huygens_ros.nodes.common import (
 from huygens_ros.nodes.watch import Watcher, foreign, publish_identity, went_back
 from huygens_ros.ros import cdr, convert, parameters, qos, topics
 from huygens_ros.ros.clock_setup import clock_setup
+from huygens_ros.ros.progress import REFRESH, Refresh
 from huygens_ros.sim.lockstep import ClockProcess, ClockState, Kick, Status
 from huygens_ros.sim.motion import Arc
 from huygens_ros.sim.pendulum import INF
@@ -90,6 +91,7 @@ class ClockNode(Node):
         self.kicks_sent = 0
         self.motion_sent = 0
         self.callbacks = 0
+        self.status_refresh = Refresh(REFRESH, now=time.monotonic())
         self.watcher: Watcher | None = None
         if not placement.hosted:
             self._subscribe(data, status)
@@ -192,6 +194,7 @@ class ClockNode(Node):
             self.pub_impact.publish(convert.impact_msg(k.stamp, me))
         if status is not None:
             self.pub_status.publish(convert.status_msg(status))
+            self.status_refresh.sent(time.monotonic())
         for k in kicks:
             if k.leader:
                 self.pub_clock.publish(convert.clock_msg(k.stamp))
@@ -199,6 +202,11 @@ class ClockNode(Node):
             self.pub_motion.publish(convert.motion_msg(arcs))
         self.kicks_sent += len(kicks)
         self.motion_sent += len(motion)
+
+    def refresh_status(self, now: float) -> None:
+        """Quiet for a while: the latest status again, in case the last one was lost."""
+        if self.status_refresh.due(now):
+            self.pub_status.publish(convert.status_msg(self.proc.make_status()))
 
     def on_shutdown(self) -> None:
         flush_publishers((self.pub_impact, self.pub_status, self.pub_motion, self.pub_clock))
@@ -237,6 +245,8 @@ def loop(node: ClockNode, executor) -> int:  # noqa: ANN001
         # if nothing comes does the status go out (see lockstep).
         spin(executor, node, node.quiet if not quiet or node.rate > 0.0 else 0.05)
         quiet = node.callbacks == before
+        if quiet:
+            node.refresh_status(time.monotonic())
     # It ran on without a peer that was alive: not the exact model's run (as the analyzer's 4).
     return 4 if node.watcher is not None and node.watcher.revived() else 0
 

@@ -334,6 +334,9 @@ def loop(host: ClockHost, executor) -> int:  # noqa: ANN001
             break
         spin(executor, host, host.quiet if not quiet or paced else 0.05)
         quiet = host.callbacks == before
+        if quiet:
+            for c in host.clocks:
+                c.refresh_status(time.monotonic())
     # It ran on without a peer that was alive: not the exact model's run (as a clock's 4).
     return 4 if host.watcher.revived() else 0
 

@@ -247,6 +247,8 @@ ANALYZER: tuple[Param, ...] = (
     Param("expect_counts", "string", "{}", "playback: messages the player will send, per "
           "topic ({} = live)", launcher=True, check=_is_json_object,
           valid="a JSON object"),
+    Param("stall_timeout", "double", 120.0, "end the run (exit code 1) when no new data "
+          "has come for this long although every node lives", unit="s", range=POSITIVE),
     Param("live_port", "integer", -1, "serve the graph over the Foxglove WebSocket "
           "protocol on this TCP port (the live view, in this process)",
           range=Range(-1, 65535), note="-1 = no live view, 0 = any free port", launcher=True),

@@ -12,7 +12,11 @@ from collections.abc import Mapping
 
 from huygens_ros.sim.lockstep import ClockState, Status
 
-__all__ = ["Acks", "ClockProgress", "Every", "missing", "progress_line", "shortfall"]
+__all__ = ["Acks", "ClockProgress", "Every", "Refresh", "Stall", "missing", "progress_line",
+           "shortfall"]
+
+REFRESH = 1.0  # s (wall) of silence after which a node sends its latest state again
+STALL_WARN = 20.0  # s (wall) without progress before the analyzer says what it waits for
 
 
 class ClockProgress:
@@ -92,6 +96,24 @@ class ClockProgress:
             return min(self.motion_end[k], self.impact_end[k])
         return self.motion_end[k]
 
+    def behind(self, names: list[str]) -> list[str]:
+        """What each clock not yet all in has sent so far, one phrase each."""
+        out = []
+        for k, s in enumerate(self.status):
+            if self.lost[k] or self.all_in(k):
+                continue
+            sent = (f"impacts to t = {self.impact_end[k]:.3f} s, "
+                    f"motion to t = {self.motion_end[k]:.3f} s")
+            if s is None:
+                state = "no status yet"
+            elif s.state == ClockState.DONE:
+                state = (f"done, {self.motion[k]} of {s.motion} motion messages and "
+                         f"{self.impacts[k]} of {s.kicks} impacts in")
+            else:
+                state = ClockState(s.state).name.lower()
+            out.append(f"{names[k]} ({state}; {sent})")
+        return out
+
     @property
     def end(self) -> float:
         """Sim time (s) the latest motion of any clock reaches."""
@@ -126,6 +148,62 @@ class Every:
             self.next = now + self.seconds
             return True
         return False
+
+
+class Refresh:
+    """A node's latest state, sent again after `every` s (wall) without a send of it.
+
+    The protocol's messages that say where a node is (a status, an ack) are states, not
+    events: a repeat changes nothing for a reader that has it.  Reliable DDS should deliver
+    each one, but a run that depends on that waits for ever on one sample lost (a reader
+    still matching, a transport that dropped it).  Sent again after a silence, a state
+    costs nothing while the run moves and unblocks it if one went missing.
+    """
+
+    def __init__(self, every: float, *, now: float) -> None:
+        self.every = every
+        self.last = now
+
+    def sent(self, now: float) -> None:
+        self.last = now
+
+    def due(self, now: float) -> bool:
+        """True if the state is to be sent again now (it is then counted as sent)."""
+        if now - self.last >= self.every:
+            self.last = now
+            return True
+        return False
+
+
+class Stall:
+    """Wall time since the run last moved: one warning once it is long, the end once it is
+    too long.  Progress is new data (a later stamp), not a repeated state."""
+
+    def __init__(self, *, limit: float, now: float, warn: float = STALL_WARN) -> None:
+        self.limit = limit
+        self.warn_after = min(warn, limit)
+        self.since = now
+        self.warned = False
+        self.mark = -1
+
+    def saw(self, mark: int, now: float) -> None:
+        """The latest stamp taken is `mark`: the run moved if it is later than before."""
+        if mark > self.mark:
+            self.mark = mark
+            self.since = now
+            self.warned = False
+
+    def idle(self, now: float) -> float:
+        return now - self.since
+
+    def warn_due(self, now: float) -> bool:
+        if not self.warned and self.idle(now) >= self.warn_after:
+            self.warned = True
+            return True
+        return False
+
+    def over(self, now: float) -> bool:
+        return self.idle(now) >= self.limit
 
 
 def progress_line(*, kicks: int, sim: float, elapsed: float, delay: float | None) -> str:

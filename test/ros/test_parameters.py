@@ -75,7 +75,7 @@ def test_a_file_may_set_what_it_could_before() -> None:
         "gate", "timing_uncertainty", "resolution", "seed", "peer_lease", "startup_timeout",
         "use_sim_time", "loss_timeout"}
     assert set(config.ANALYZER_PARAMS) == {
-        "window", "peer_lease", "flow_lead", "use_sim_time", "loss_timeout"}
+        "window", "peer_lease", "flow_lead", "use_sim_time", "loss_timeout", "stall_timeout"}
 
 
 def test_shared_parameters_are_one_definition() -> None:

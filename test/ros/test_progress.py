@@ -1,5 +1,5 @@
 """The clocks' progress as a node sees it: done, all in, lost, the watermark; acks, the
-progress line, playback's shortfall.  Pure: no ROS."""
+progress line, playback's shortfall; states sent again, stalls.  Pure: no ROS."""
 
 from __future__ import annotations
 
@@ -11,6 +11,8 @@ from huygens_ros.ros.progress import (
     Acks,
     ClockProgress,
     Every,
+    Refresh,
+    Stall,
     missing,
     progress_line,
     shortfall,
@@ -140,3 +142,40 @@ def test_missing_says_what_playback_still_lacks(counts: dict[str, int],
 def test_shortfall_in_words() -> None:
     assert shortfall({"/wall/impacts": (10, 12), "/clock": (0, 1)}) == (
         "/wall/impacts 10 of 12, /clock 0 of 1")
+
+
+def test_a_state_is_sent_again_only_after_a_silence() -> None:
+    r = Refresh(1.0, now=0.0)
+    assert not r.due(0.5)
+    r.sent(1.0)  # a send of its own restarts the silence
+    assert not r.due(1.5)
+    assert r.due(2.0) and not r.due(2.5) and r.due(3.0)
+
+
+def test_a_stall_warns_once_then_ends_and_new_data_restarts_it() -> None:
+    s = Stall(limit=30.0, warn=10.0, now=0.0)
+    s.saw(0, 0.0)
+    s.saw(0, 9.0)  # the same stamp again (a state sent again) is no progress
+    assert s.idle(9.0) == 9.0 and not s.warn_due(9.0)
+    assert s.warn_due(10.0) and not s.warn_due(11.0) and not s.over(29.0)
+    s.saw(5, 29.0)
+    assert s.idle(30.0) == 1.0 and not s.over(58.0) and s.over(59.0)
+    assert s.warn_due(40.0)  # a new stall warns again
+    assert Stall(limit=3.0, now=0.0).warn_due(3.0)  # never warned later than it ends
+
+
+def test_behind_names_what_each_clock_has_sent() -> None:
+    c = ClockProgress(3, counts_impacts=True)
+    c.on_status(0, status(ClockState.RUNNING))
+    c.on_motion(0, 2.5)
+    c.on_impact(0, 2.0)
+    c.on_status(1, status(ClockState.DONE, kicks=4, motion=2, index=1))
+    c.on_motion(1, 3.0)
+    assert c.behind(["a", "b", "c"]) == [
+        "a (running; impacts to t = 2.000 s, motion to t = 2.500 s)",
+        "b (done, 1 of 2 motion messages and 0 of 4 impacts in; impacts to t = 0.000 s, "
+        "motion to t = 3.000 s)",
+        "c (no status yet; impacts to t = 0.000 s, motion to t = 0.000 s)",
+    ]
+    c.lose(2)
+    assert len(c.behind(["a", "b", "c"])) == 2

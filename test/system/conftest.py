@@ -150,12 +150,14 @@ T0 = 0.8 * 3.141592653589793
 
 
 def pair_config(path: Path, eps: float, *, noise: float = 0.0, seed: int = 1,
-                timing: float = 0.0, clock_2: dict[str, Any] | None = None) -> Path:
+                timing: float = 0.0, clock_2: dict[str, Any] | None = None,
+                analyzer: dict[str, Any] | None = None) -> Path:
     return write_config(
         path, {**PAIR, "noise": noise, "seed": seed},
         clock_1={"omega": 4.48799 + eps},
         clock_2={"omega": 4.48799 - eps, "initial_phase": T0, **(clock_2 or {})},
         photogate={"timing_uncertainty": timing},
+        **({"analyzer": analyzer} if analyzer else {}),
     )
 
 

@@ -94,6 +94,46 @@ def test_a_stalled_analyzer_declares_no_live_clock_lost(rigs: StartRig, tmp_path
     assert bag_impacts(tmp_path / "bag") == core_impacts(EPS, PERIODS)
 
 
+def test_a_run_that_stops_moving_ends_saying_what_it_waits_for(
+    rigs: StartRig, tmp_path: Path
+) -> None:
+    """A stall past stall_timeout ends the run (never a hang); while it lasts, the others
+    send their latest state again, so that one message lost could not have held it."""
+    cfg = pair_config(tmp_path / "c.yaml", EPS, analyzer={"stall_timeout": 4.0})
+    rig = rigs("run", "--config", str(cfg), "--periods", str(PERIODS), "--rate", "200",
+               "--record", str(tmp_path / "bag"), "--summary", str(tmp_path / "s.json"))
+    obs = Observer(rig.announced_domain())
+    pid = None
+    try:
+        wait_for(lambda: obs.count("clock_2") >= 200, 60, "clock_2 knocking")
+        pid = rig.children()["clock_2"]
+        os.kill(pid, signal.SIGSTOP)  # for good: alive, never dead, never moving
+        assert rig.wait(60) == 1, rig.text[-2000:]
+    finally:
+        if pid is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGCONT)
+        obs.close()
+    stalled = [ln for ln in rig.lines if "run stalled" in ln]
+    assert len(stalled) == 1 and "clock_2 (running; impacts to t = " in stalled[0], rig.lines
+    assert "no new data for" in rig.text  # the warning before the end
+    assert "lost clock_2" not in rig.text
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["complete"] is False
+    # What came before the stall is the core's, and the bag is whole (it was closed).
+    got = bag_impacts(tmp_path / "bag")
+    want = core_impacts(EPS, PERIODS)
+    assert all(got[c] == want[c][: len(got[c])] for c in got) and len(got["clock_2"]) >= 200
+    # The states sent again while nothing moved: the last ack, clock_1's last status.
+    from huygens_ros.bag.reader import open_bag
+
+    tail: dict[str, list[bytes]] = {topics.ACK: [], topics.lockstep("clock_1"): []}
+    for topic, _, _, raw in open_bag(tmp_path / "bag").messages(list(tail)):
+        tail[topic].append(raw)
+    for topic, raws in tail.items():
+        assert raws[-1] == raws[-2] == raws[-3], topic
+
+
 @contextlib.contextmanager
 def by_hand(
     tmp_path: Path, cfg: Path, *run_args: str, env_of: dict[str, dict[str, str]] | None = None
