@@ -21,6 +21,11 @@
         <!-- participants a node looks for on this host: a 32-clock run of one process each,
              its photogate, analyzer, scene, live view, and a few listeners -->
         <maxInitialPeersRange>64</maxInitialPeersRange>
+        <!-- a burst of small datagrams (a player, a catch-up) overflows the kernel's default
+             buffer of 208 KB within a few hundred; each loss waits for a heartbeat (3 s).
+             The kernel caps this at net.core.rmem_max / wmem_max. -->
+        <sendBufferSize>4194304</sendBufferSize>
+        <receiveBufferSize>4194304</receiveBufferSize>
       </transport_descriptor>
     </transport_descriptors>
     <participant profile_name="huygens_ros_loopback" is_default_profile="true">
