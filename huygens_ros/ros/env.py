@@ -57,6 +57,13 @@ def ros_defaults(env: MutableMapping[str, str] | None = None) -> MutableMapping[
     """
     if env is None:
         env = os.environ
+    if env.get(PROFILE_ENV) == str(LOOPBACK_PROFILE) and (
+            env.get(RANGE_ENV) != "SYSTEM_DEFAULT" or env.get("ROS_STATIC_PEERS")):
+        # Set by an earlier call (this process's own environment, inherited), for a range
+        # since changed: the loopback profile would keep the new range on loopback.
+        del env[PROFILE_ENV]
+        if env.get(RANGE_ENV) == "SYSTEM_DEFAULT":
+            env[RANGE_ENV] = "LOCALHOST"
     env.setdefault(RANGE_ENV, "LOCALHOST")
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     if (env[RANGE_ENV] == "LOCALHOST" and env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"

@@ -42,6 +42,22 @@ def test_localhost_asked_for_is_given_without_shared_memory(asked: dict[str, str
     assert {k: env[k] for k in LOOPBACK} == LOOPBACK
 
 
+@pytest.mark.parametrize(("later", "range_"), [
+    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, "SUBNET"),
+    ({"ROS_STATIC_PEERS": "10.0.0.2"}, "LOCALHOST"),
+])
+def test_a_range_asked_for_later_drops_the_loopback_profile(later: dict[str, str],
+                                                            range_: str) -> None:
+    """An environment the defaults were set in once (a process's own, inherited by what it
+    starts) that asks to leave the host gets the off-host profile, not loopback's."""
+    env = ros_defaults({})
+    env.update(later)
+    ros_defaults(env)
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == range_
+    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(ros_env.FASTDDS_PROFILE)
+    assert ros_env.leaves_host(env)
+
+
 @pytest.mark.parametrize("own", [{"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/mine.xml"},
                                  {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}])
 def test_localhost_stays_rmws_own_with_the_users_profile_or_rmw(own: dict[str, str]) -> None:
