@@ -272,6 +272,10 @@ class Analyzer:
         c.last_impact = t
         if t > c.last_seen:
             c.last_seen = t
+        if c.stop is not None:
+            # Kicked before its stop, heard after it (another topic: DDS orders none across
+            # topics): the record counts every kick up to the stop, whatever came first.
+            c.stop["impacts"] = c.stop["periods"] = c.impacts
 
     def clock_stopped(self, clock: str, t: float, *, how: str) -> list[Output]:
         """`clock` stopped at t: "stopped" (announced) or "lost" (its process died).

@@ -243,6 +243,19 @@ def test_stopped_clock() -> None:
     assert s["clocks"]["clock_2"]["stopped"]
 
 
+def test_kicks_before_a_stop_that_come_after_it_still_count() -> None:
+    """A stop and the impacts come on different topics, in either order (a replay's lost
+    event may overtake the dead clock's last impacts): the record is the same."""
+    a = Analyzer(NAMES)
+    a.add_impact("clock_2", 1.0)
+    a.clock_stopped("clock_2", 3.0, how="lost")
+    a.add_impact("clock_2", 2.0)  # before the stop, heard after it
+    a.add_impact("clock_2", 4.0)  # after it: ignored
+    (stop,) = a.summary()["stops"]
+    assert stop["impacts"] == stop["periods"] == 2
+    assert a.summary()["clocks"]["clock_2"]["ignored_after_stop"] == 1
+
+
 def test_lost_clock_is_detected_from_silence_then_named_by_the_node() -> None:
     r = run(1.5e-4, stop2=6000)
     a = Analyzer(NAMES, lost_after=50)

@@ -169,7 +169,10 @@ def test_the_prefix_is_added_once() -> None:
 
 
 def test_the_process_environment_is_the_default(monkeypatch: pytest.MonkeyPatch) -> None:
+    # All three restored afterwards: this process's later DDS participants (the system
+    # tests' observers) must find the environment the conftest set.
     monkeypatch.delenv("ROS_AUTOMATIC_DISCOVERY_RANGE", raising=False)
+    monkeypatch.delenv("FASTDDS_DEFAULT_PROFILES_FILE", raising=False)
     monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_mine")
     assert ros_defaults() is os.environ
     assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"  # not Fast DDS's
