@@ -34,6 +34,7 @@ from huygens_ros.nodes.watch import Watcher, foreign, went_back
 from huygens_ros.ros import cdr, convert, qos, topics
 from huygens_ros.sim.lockstep import ClockState, Kick, Status
 from huygens_ros.sim.subwall import SubWall
+from huygens_ros.sim.subwall_c import CompiledSubWall, sub_wall
 
 HOST_PREFIX = "clock_host_"
 SPIN_EVERY = 0.005  # s of wall time: a sub-wall free to run looks for callbacks this often
@@ -104,7 +105,7 @@ class ClockHost(Node):
         self._stale: set[int] = set()  # clocks whose latest state misses impacts they heard
         self._worked_at = -1
         self.remote = [j for j in range(n) if j not in self.here]
-        self.subwall: SubWall | None = None  # every clock here: see start
+        self.subwall: SubWall | CompiledSubWall | None = None  # every clock here: see start
         self._by_index: list[ClockNode] = []
         self.watcher = Watcher(self, self.names, me=None, lease=first.lease,
                                loss_timeout=first.loss_timeout, done=self._peer_done,
@@ -251,7 +252,7 @@ class ClockHost(Node):
     def start(self) -> None:
         """Every clock has spoken: with all of the run's here, they run as one wall."""
         if not self.remote:
-            self.subwall = SubWall([c.proc for c in self.clocks])
+            self.subwall = sub_wall([c.proc for c in self.clocks])
             self._by_index = [self.here[j] for j in range(len(self.names))]
 
     def work_wall(self, wall_start: float, *, quiet: bool) -> bool:

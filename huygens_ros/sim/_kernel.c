@@ -15,8 +15,9 @@
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
+#include <string.h>
 
-#define HK_ABI 4
+#define HK_ABI 5
 
 enum { HK_OK = 0, HK_FULL_IMPACTS = 1, HK_FULL_PHASE = 2, HK_NOISE = 3,
        HK_SIM_ERROR = -1, HK_NOMEM = -2, HK_TOO_LONG = -3 };
@@ -621,4 +622,576 @@ done:
     free(next_kick);
     free(kick_count);
     return rc;
+}
+
+/* -- Sub-wall ------------------------------------------------------------------------
+ * huygens_ros.sim.subwall.SubWall in C: every clock of a run in one process, each with the
+ * ClockProcess state that its kicks, motion and statuses are drawn from, taking events in
+ * the core's order.  The host marks every clock local to every other, so a status is due
+ * only as lockstep.ClockProcess.status_due then decides (subwall_c.py checks the rest).
+ * Every clock hears every kick at once: what each has heard of clock j (seen[j], j's recent
+ * stamps, its last kick) is one value for all, kept once.  An event that would need more
+ * noise draws than the stream handed in, or that Python must take (its error), is undone
+ * before anything but the pendulum changed: the caller hands more draws or takes over. */
+
+enum { SW_RUNNING = 0, SW_STOPPED = 1, SW_DONE = 2 };
+#define SW_RECENT 8 /* lockstep._RECENT */
+#define SW_NEVER (-1)
+#define SW_NO_END (-1)
+#define SW_HS 7 /* a handed status: promise kicks state end_bits motion time lookahead */
+#define SW_ST 10 /* a step's status row: due, the SW_HS fields, moved, state (always) */
+/* Past this sim time a stamp in ns could leave int64 (subwall_c.py bounds periods and
+ * delays so that every promise stays below it): Python's ints take over. */
+#define SW_MAX_TIME 8e9
+
+typedef struct { double *a; int64_t n, cap; } Buf;
+typedef struct { int64_t *a; int64_t n, cap; } IBuf;
+
+static int buf_put(Buf *b, const double *x, int64_t k)
+{
+    if (b->n + k > b->cap) {
+        int64_t cap = b->cap ? 2 * b->cap : 64;
+        double *a;
+        while (cap < b->n + k) cap *= 2;
+        a = realloc(b->a, (size_t)cap * sizeof(double));
+        if (!a) return HK_NOMEM;
+        b->a = a;
+        b->cap = cap;
+    }
+    for (int64_t m = 0; m < k; m++) b->a[b->n++] = x[m];
+    return HK_OK;
+}
+
+static int ibuf_put(IBuf *b, const int64_t *x, int64_t k)
+{
+    if (b->n + k > b->cap) {
+        int64_t cap = b->cap ? 2 * b->cap : 64;
+        int64_t *a;
+        while (cap < b->n + k) cap *= 2;
+        a = realloc(b->a, (size_t)cap * sizeof(int64_t));
+        if (!a) return HK_NOMEM;
+        b->a = a;
+        b->cap = cap;
+    }
+    for (int64_t m = 0; m < k; m++) b->a[b->n++] = x[m];
+    return HK_OK;
+}
+
+typedef struct {
+    int n;
+    Pend *P;
+    Heap *H;          /* each clock's knocks on their way (ClockProcess.pending) */
+    double *nk;       /* next kick while running, else inf */
+    double *alpha, *delay; /* n x n, [receiver][sender] */
+    int64_t *stop_at, *stop_mode, *motion_on, *motion_every, *explicit_only, *look;
+    int64_t periods;  /* clock 0's run length (0: none) */
+    double ref;       /* clock 0's reference period */
+    int64_t *state, *has_end, *motion_count, *unsent, *dirty, *urgent, *last_promise;
+    double *end;
+    int64_t *K;       /* kicks of each clock: its own count and what all have heard */
+    double *last_kick; /* stamp / 1e9 of each clock's last kick as the others heard it */
+    int64_t *recent, *rec_n, *forgotten; /* n x SW_RECENT, oldest first */
+    int64_t *hs, *hs_seen; /* the status each clock last handed the others; its seen */
+    Buf *acc;         /* each clock's arcs not yet in a motion message */
+    /* one step */
+    int64_t taken, *step_kicks, *moved;
+    Buf out_t, out_arcs;
+    IBuf out_k, out_m; /* per kick: clock, stamp, leader; per message: clock, arcs */
+} Sub;
+
+void hk_sub_free(Sub *s)
+{
+    int i;
+    if (!s) return;
+    for (i = 0; i < s->n; i++) {
+        if (s->H) free(s->H[i].a);
+        if (s->acc) free(s->acc[i].a);
+    }
+    free(s->P); free(s->H); free(s->nk); free(s->alpha); free(s->delay);
+    free(s->stop_at); free(s->stop_mode); free(s->motion_on); free(s->motion_every);
+    free(s->explicit_only); free(s->look); free(s->state); free(s->has_end);
+    free(s->motion_count); free(s->unsent); free(s->dirty); free(s->urgent);
+    free(s->last_promise); free(s->end); free(s->K); free(s->last_kick); free(s->recent);
+    free(s->rec_n); free(s->forgotten); free(s->hs); free(s->hs_seen); free(s->acc);
+    free(s->step_kicks); free(s->moved); free(s->out_t.a); free(s->out_arcs.a);
+    free(s->out_k.a); free(s->out_m.a);
+    free(s);
+}
+
+#define SW_ALLOC(field, count) \
+    if (!(s->field = calloc((size_t)(count), sizeof(*s->field)))) goto fail
+
+/* The clocks' constants.  cd: n x 7 (omega mu h c loss sigma sigma_c); ci: n x 6
+ * (stop_at_period, stop_mode 1 = run_down, motion, motion_every, explicit protocol only
+ * (no wall_delay), the lookahead a status carries).  NULL if out of memory. */
+Sub *hk_sub_new(int n, const double *cd, const int64_t *ci, const double *alpha,
+                const double *delay, int64_t periods, double ref)
+{
+    Sub *s = calloc(1, sizeof(Sub));
+    int i;
+    if (!s) return NULL;
+    s->n = n;
+    SW_ALLOC(P, n); SW_ALLOC(H, n); SW_ALLOC(nk, n); SW_ALLOC(alpha, n * n);
+    SW_ALLOC(delay, n * n); SW_ALLOC(stop_at, n); SW_ALLOC(stop_mode, n);
+    SW_ALLOC(motion_on, n); SW_ALLOC(motion_every, n); SW_ALLOC(explicit_only, n);
+    SW_ALLOC(look, n); SW_ALLOC(state, n); SW_ALLOC(has_end, n); SW_ALLOC(motion_count, n);
+    SW_ALLOC(unsent, n); SW_ALLOC(dirty, n); SW_ALLOC(urgent, n); SW_ALLOC(last_promise, n);
+    SW_ALLOC(end, n); SW_ALLOC(K, n); SW_ALLOC(last_kick, n); SW_ALLOC(recent, n * SW_RECENT);
+    SW_ALLOC(rec_n, n); SW_ALLOC(forgotten, n); SW_ALLOC(hs, n * SW_HS);
+    SW_ALLOC(hs_seen, n * n); SW_ALLOC(acc, n); SW_ALLOC(step_kicks, n); SW_ALLOC(moved, n);
+    for (i = 0; i < n * n; i++) {
+        s->alpha[i] = alpha[i];
+        s->delay[i] = delay[i];
+    }
+    for (i = 0; i < n; i++) {
+        const double *d = cd + 7 * i;
+        const int64_t *q = ci + 6 * i;
+        Pend *p = &s->P[i];
+        p->omega = d[0]; p->mu = d[1]; p->h = d[2]; p->c = d[3]; p->loss = d[4];
+        p->sigma = d[5]; p->sigma_c = d[6];
+        s->stop_at[i] = q[0]; s->stop_mode[i] = q[1]; s->motion_on[i] = q[2];
+        s->motion_every[i] = q[3]; s->explicit_only[i] = q[4]; s->look[i] = q[5];
+    }
+    s->periods = periods;
+    s->ref = ref;
+    return s;
+fail:
+    hk_sub_free(s);
+    return NULL;
+}
+
+/* A clock's noise stream from here on: `which` 1 its own, 2 the common one (its copy). */
+void hk_sub_draws(Sub *s, int i, int which, const double *draws, int64_t len, int64_t at)
+{
+    Pend *p = &s->P[i];
+    if (which == 1) {
+        p->draws = draws; p->n_draws = len; p->draw_i = at;
+    } else {
+        p->cdraws = draws; p->n_cdraws = len; p->cdraw_i = at;
+    }
+    p->starved = 0;
+}
+
+/* The state, one layout both ways (hk_sub_set / hk_sub_get):
+ * pd n x 7: t theta R q_rest noise end last_kick;
+ * pi n x 16: cycles resting held driven draw_i cdraw_i state has_end motion_count unsent
+ *            dirty urgent last_promise K forgotten recent_n;
+ * recent n x SW_RECENT; hs n x SW_HS; hs_seen n x n;
+ * heap_n, acc_n: knocks and arcs of each clock; heaps: (t, sender, dv) each, in heap order;
+ * arcs: 6 doubles each. */
+#define SW_PD 7
+#define SW_PI 16
+
+int hk_sub_set(Sub *s, const double *pd, const int64_t *pi, const int64_t *recent,
+               const int64_t *hs, const int64_t *hs_seen, const int64_t *heap_n,
+               const double *heaps, const int64_t *acc_n, const double *arcs)
+{
+    int i, n = s->n;
+    int64_t k;
+    for (i = 0; i < n; i++) {
+        const double *d = pd + SW_PD * i;
+        const int64_t *q = pi + SW_PI * i;
+        Pend *p = &s->P[i];
+        p->t = d[0]; p->theta = d[1]; p->R = d[2]; p->q_rest = d[3]; p->noise = d[4];
+        s->end[i] = d[5]; s->last_kick[i] = d[6];
+        p->cycles = q[0]; p->resting = (int)q[1]; p->held = (int)q[2]; p->driven = (int)q[3];
+        p->draw_i = q[4]; p->cdraw_i = q[5];
+        s->state[i] = q[6]; s->has_end[i] = q[7]; s->motion_count[i] = q[8];
+        s->unsent[i] = q[9]; s->dirty[i] = q[10]; s->urgent[i] = q[11];
+        s->last_promise[i] = q[12]; s->K[i] = q[13]; s->forgotten[i] = q[14];
+        s->rec_n[i] = q[15];
+        for (k = 0; k < SW_RECENT; k++) s->recent[SW_RECENT * i + k] = recent[SW_RECENT * i + k];
+        for (k = 0; k < SW_HS; k++) s->hs[SW_HS * i + k] = hs[SW_HS * i + k];
+        for (k = 0; k < n; k++) s->hs_seen[n * i + k] = hs_seen[n * i + k];
+        s->H[i].n = 0;
+        for (k = 0; k < heap_n[i]; k++, heaps += 3) {
+            Imp e = { heaps[0], (int)heaps[1], heaps[2] };
+            if (heap_push(&s->H[i], e)) return HK_NOMEM;
+        }
+        s->acc[i].n = 0;
+        if (buf_put(&s->acc[i], arcs, 6 * acc_n[i])) return HK_NOMEM;
+        arcs += 6 * acc_n[i];
+        s->nk[i] = s->state[i] == SW_RUNNING ? next_kick_time(p) : INFINITY;
+    }
+    return HK_OK;
+}
+
+void hk_sub_sizes(const Sub *s, int64_t *heap_n, int64_t *acc_n)
+{
+    int i;
+    for (i = 0; i < s->n; i++) {
+        heap_n[i] = s->H[i].n;
+        acc_n[i] = s->acc[i].n / 6;
+    }
+}
+
+void hk_sub_get(const Sub *s, double *pd, int64_t *pi, int64_t *recent, int64_t *hs,
+                int64_t *hs_seen, double *heaps, double *arcs)
+{
+    int i, n = s->n;
+    int64_t k;
+    for (i = 0; i < n; i++) {
+        double *d = pd + SW_PD * i;
+        int64_t *q = pi + SW_PI * i;
+        const Pend *p = &s->P[i];
+        d[0] = p->t; d[1] = p->theta; d[2] = p->R; d[3] = p->q_rest; d[4] = p->noise;
+        d[5] = s->end[i]; d[6] = s->last_kick[i];
+        q[0] = p->cycles; q[1] = p->resting; q[2] = p->held; q[3] = p->driven;
+        q[4] = p->draw_i; q[5] = p->cdraw_i;
+        q[6] = s->state[i]; q[7] = s->has_end[i]; q[8] = s->motion_count[i];
+        q[9] = s->unsent[i]; q[10] = s->dirty[i]; q[11] = s->urgent[i];
+        q[12] = s->last_promise[i]; q[13] = s->K[i]; q[14] = s->forgotten[i];
+        q[15] = s->rec_n[i];
+        for (k = 0; k < SW_RECENT; k++) recent[SW_RECENT * i + k] = s->recent[SW_RECENT * i + k];
+        for (k = 0; k < SW_HS; k++) hs[SW_HS * i + k] = s->hs[SW_HS * i + k];
+        for (k = 0; k < n; k++) hs_seen[n * i + k] = s->hs_seen[n * i + k];
+        for (k = 0; k < s->H[i].n; k++, heaps += 3) {
+            heaps[0] = s->H[i].a[k].t;
+            heaps[1] = (double)s->H[i].a[k].sender;
+            heaps[2] = s->H[i].a[k].dv;
+        }
+        for (k = 0; k < s->acc[i].n; k++) *arcs++ = s->acc[i].a[k];
+    }
+}
+
+/* Pendulum.arcs_to(t), appended to b. */
+static int arcs_to(const Pend *p, double t, Buf *b)
+{
+    double w = p->omega, tc, theta, R, noise;
+    if (p->resting) {
+        if (t > p->t) {
+            double a[6] = { p->t, t, p->q_rest, p->q_rest, 0.0, w };
+            return buf_put(b, a, 6);
+        }
+        return HK_OK;
+    }
+    tc = p->t; theta = p->theta; R = p->R; noise = p->noise;
+    while (tc < t) {
+        double bnd, tb, centre;
+        if (theta < HALF_PI) bnd = HALF_PI;
+        else if (theta < PI && noise != 0.0) bnd = PI;
+        else if (theta < THREE_HALF_PI) bnd = THREE_HALF_PI;
+        else bnd = TWO_PI;
+        tb = tc + (bnd - theta) / w;
+        if (bnd == TWO_PI && p->driven && t > tb) tb = t; /* a driven swing ends at its kick */
+        centre = (theta < HALF_PI || theta >= THREE_HALF_PI) ? -p->c : p->c;
+        {
+            double a[6] = { tc, t < tb ? t : tb, centre, centre + R * v_sin(theta) / w,
+                            R * v_cos(theta), w };
+            if (buf_put(b, a, 6)) return HK_NOMEM;
+        }
+        if (tb >= t) break;
+        tc = tb;
+        if (bnd == PI) {
+            theta = PI + noise;
+            noise = 0.0;
+        } else if (bnd == TWO_PI) {
+            theta = 0.0;
+        } else {
+            theta = bnd;
+            if (R <= p->loss) {
+                double sign = bnd == HALF_PI ? 1.0 : -1.0, q = sign * (R / w - p->c);
+                double a[6] = { tc, t, q, q, 0.0, w };
+                return buf_put(b, a, 6);
+            }
+            R -= p->loss;
+        }
+    }
+    return HK_OK;
+}
+
+static int64_t sw_promise(const Sub *s, int i)
+{
+    double k;
+    if (s->state[i] != SW_RUNNING) return SW_NEVER;
+    k = next_kick_time(&s->P[i]);
+    if (s->H[i].n && s->H[i].a[0].t < k) return stamp_ns(s->H[i].a[0].t) + 1;
+    return k == INFINITY ? SW_NEVER : stamp_ns(k);
+}
+
+static int64_t sw_end_bits(const Sub *s, int i)
+{
+    int64_t b;
+    if (!s->has_end[i] || i != 0) return SW_NO_END;
+    memcpy(&b, &s->end[i], sizeof b);
+    return b;
+}
+
+/* ClockProcess.make_status but seen (which is K). */
+static void sw_status(const Sub *s, int i, int64_t *h)
+{
+    h[0] = sw_promise(s, i); h[1] = s->K[i]; h[2] = s->state[i]; h[3] = sw_end_bits(s, i);
+    h[4] = s->motion_count[i]; h[5] = stamp_ns(s->P[i].t); h[6] = s->look[i];
+}
+
+/* ClockProcess.leads_at for a kick of clock i at t. */
+static int sw_leads(const Sub *s, int i, double t)
+{
+    double floor = -INFINITY;
+    int j;
+    if (s->state[i] != SW_RUNNING) return 0;
+    for (j = 0; j < i; j++) {
+        const int64_t *h = s->hs + SW_HS * j;
+        if (h[2] != SW_STOPPED) return 0;
+        if (s->K[j] < h[1]) return 0;
+        if (s->last_kick[j] > floor) floor = s->last_kick[j];
+    }
+    return t > floor;
+}
+
+static void sw_remember(Sub *s, int k, int64_t stamp)
+{
+    int64_t *r = s->recent + SW_RECENT * k;
+    if (s->rec_n[k] == SW_RECENT) {
+        s->forgotten[k] = r[0];
+        memmove(r, r + 1, (SW_RECENT - 1) * sizeof(int64_t));
+        r[SW_RECENT - 1] = stamp;
+    } else {
+        r[s->rec_n[k]++] = stamp;
+    }
+}
+
+static int sw_flush(Sub *s, int i)
+{
+    Buf *acc = &s->acc[i];
+    s->unsent[i] = 0;
+    if (acc->n) {
+        int64_t m[2] = { i, acc->n / 6 };
+        if (ibuf_put(&s->out_m, m, 2) || buf_put(&s->out_arcs, acc->a, acc->n)) return HK_NOMEM;
+        s->motion_count[i] += 1;
+        acc->n = 0;
+    }
+    return HK_OK;
+}
+
+/* ClockProcess._after_kick */
+static void sw_after_kick(Sub *s, int i, double t)
+{
+    int64_t count = s->K[i] += 1, stop = s->stop_at[i];
+    if (stop && count == stop) {
+        if (s->stop_mode[i] == 0) hold(&s->P[i]);
+        else s->P[i].driven = 0;
+        s->state[i] = SW_STOPPED;
+        s->urgent[i] = 1;
+        if (i == 0 && s->periods && count < s->periods) {
+            s->end[0] = (double)s->periods * s->ref;
+            s->has_end[0] = 1;
+        }
+    }
+    if (i == 0 && s->periods && count == s->periods && !s->has_end[0]) {
+        s->end[0] = t;
+        s->has_end[0] = 1;
+        s->urgent[0] = 1;
+    }
+}
+
+/* SubWall._hand_kick: clock i's kick to every other clock (ClockProcess.on_impact). */
+static int sw_hand_kick(Sub *s, int i, int64_t stamp)
+{
+    int j, n = s->n;
+    s->last_kick[i] = (double)stamp / 1e9;
+    for (j = 0; j < n; j++) {
+        double a = s->alpha[j * n + i];
+        if (j == i) continue;
+        s->dirty[j] = 1;
+        if (a != 0.0) {
+            Imp e = { (double)stamp / 1e9 + s->delay[j * n + i], i, -a };
+            if (heap_push(&s->H[j], e)) return HK_NOMEM;
+        }
+    }
+    return HK_OK;
+}
+
+/* SubWall._hand_state: clock i's status to every other clock (ClockProcess.on_status). */
+static void sw_hand_state(Sub *s, int i)
+{
+    int j, n = s->n;
+    sw_status(s, i, s->hs + SW_HS * i);
+    memcpy(s->hs_seen + n * i, s->K, (size_t)n * sizeof(int64_t));
+    if (i != 0 || !s->has_end[0]) return;
+    for (j = 1; j < n; j++)
+        if (!s->has_end[j]) {
+            s->end[j] = s->end[0];
+            s->has_end[j] = 1;
+            s->dirty[j] = 1;
+        }
+}
+
+/* ClockProcess.take, then SubWall.step's hand-over.  An error before anything but the
+ * pendulum and its unsent arcs changed leaves both as they were: info = (clock, stream). */
+static int sw_take(Sub *s, int i, double t, int knock, int64_t *info)
+{
+    Pend *p = &s->P[i], save = *p;
+    Buf *acc = &s->acc[i];
+    int64_t mark = acc->n, state = s->state[i], had_end = s->has_end[i], stamp = 0;
+    double end = s->end[i];
+    int rc = HK_OK;
+    Imp e = { 0.0, 0, 0.0 };
+    if (s->motion_on[i] && arcs_to(p, t, acc)) return HK_NOMEM;
+    if (knock) {
+        e = s->H[i].a[0];
+        rc = impulse(p, t, e.dv);
+    } else {
+        double tk;
+        rc = kick(p, &tk);
+    }
+    if (rc == HK_OK && p->starved) rc = HK_NOISE;
+    if (rc != HK_OK) {
+        info[0] = i;
+        info[1] = p->starved;
+        *p = save;
+        acc->n = mark;
+        return rc;
+    }
+    if (knock) {
+        heap_pop(&s->H[i]);
+        if (s->state[i] != SW_RUNNING && sw_flush(s, i)) return HK_NOMEM;
+    } else {
+        int64_t k[3];
+        stamp = stamp_ns(t);
+        k[0] = i; k[1] = stamp; k[2] = sw_leads(s, i, t);
+        if (buf_put(&s->out_t, &t, 1) || ibuf_put(&s->out_k, k, 3)) return HK_NOMEM;
+        sw_remember(s, i, stamp);
+        sw_after_kick(s, i, t);
+        s->unsent[i] += 1;
+        if ((s->unsent[i] >= s->motion_every[i] || s->state[i] != SW_RUNNING)
+            && sw_flush(s, i))
+            return HK_NOMEM;
+    }
+    if (i == 0 && s->periods && !s->has_end[0] && next_kick_time(p) == INFINITY
+        && !s->H[0].n) { /* at rest by friction with nothing on its way */
+        s->end[0] = (double)s->periods * s->ref;
+        s->has_end[0] = 1;
+        s->urgent[0] = 1;
+    }
+    s->dirty[i] = 1;
+    s->moved[i] = 1;
+    if (!knock) {
+        s->taken += 1;
+        s->step_kicks[i] += 1;
+        if (sw_hand_kick(s, i, stamp)) return HK_NOMEM;
+    }
+    if (s->state[i] != state || s->has_end[i] != had_end || (had_end && s->end[i] != end))
+        sw_hand_state(s, i);
+    s->nk[i] = s->state[i] == SW_RUNNING ? next_kick_time(p) : INFINITY;
+    return HK_OK;
+}
+
+/* The earliest event of the clocks not done, in the core's order: clock, or -1. */
+static int sw_earliest(const Sub *s, double *bt, int *bk)
+{
+    int i, bi = -1;
+    *bt = INFINITY;
+    *bk = 2;
+    for (i = 0; i < s->n; i++) {
+        double k;
+        if (s->state[i] == SW_DONE) continue;
+        k = s->nk[i];
+        if (s->H[i].n && s->H[i].a[0].t < k) {
+            if (bi < 0 || ev_less(s->H[i].a[0].t, 1, i, *bt, *bk, bi)) {
+                *bt = s->H[i].a[0].t; *bk = 1; bi = i;
+            }
+        } else if (bi < 0 || ev_less(k, 0, i, *bt, *bk, bi)) {
+            *bt = k; *bk = 0; bi = i;
+        }
+    }
+    return bi;
+}
+
+/* SubWall._finish_all: the run's end has come for every clock. */
+static int sw_finish_all(Sub *s)
+{
+    int i;
+    for (i = 0; i < s->n; i++)
+        if (s->state[i] != SW_DONE && !s->has_end[i]) return HK_SIM_ERROR; /* Python asserts */
+    for (i = 0; i < s->n; i++) {
+        Pend *p = &s->P[i];
+        if (s->state[i] == SW_DONE) continue;
+        if (s->end[i] > p->t && s->motion_on[i] && arcs_to(p, s->end[i], &s->acc[i]))
+            return HK_NOMEM;
+        if (sw_flush(s, i)) return HK_NOMEM;
+        s->state[i] = SW_DONE;
+        s->dirty[i] = s->urgent[i] = 1;
+        s->moved[i] = 1;
+    }
+    return HK_OK;
+}
+
+static int sw_in_flight(const Sub *s, int i)
+{
+    int j;
+    for (j = 0; j < s->n; j++)
+        if (j != i && s->K[j] > s->hs[SW_HS * j + 1]) return 1;
+    return 0;
+}
+
+/* SubWall.step's statuses: rows of SW_ST (due, status but seen, moved); seen = K. */
+static void sw_statuses(Sub *s, int quiet, int64_t *st, int64_t *seen)
+{
+    int i;
+    for (i = 0; i < s->n; i++) {
+        int64_t *row = st + SW_ST * i;
+        int due = 0;
+        if (s->dirty[i]) {
+            if (quiet || s->urgent[i]) due = 1;
+            else if (s->explicit_only[i])
+                due = s->step_kicks[i] || s->moved[i] || !sw_in_flight(s, i);
+        }
+        row[0] = due;
+        row[8] = s->moved[i];
+        row[9] = s->state[i];
+        if (!due) continue;
+        sw_status(s, i, row + 1);
+        s->dirty[i] = s->urgent[i] = 0;
+        s->last_promise[i] = row[1];
+    }
+    memcpy(seen, s->K, (size_t)s->n * sizeof(int64_t));
+}
+
+/* SubWall.step (fresh: a new step, else the one an error interrupted goes on).  Returns
+ * HK_OK with the step's statuses in st/seen, or the error of the event not taken. */
+int hk_sub_step(Sub *s, double horizon, int64_t budget, int quiet, int fresh,
+                int64_t *st, int64_t *seen, int64_t *info)
+{
+    int i, bk, rc;
+    double bt;
+    if (fresh) {
+        s->taken = 0;
+        s->out_t.n = s->out_arcs.n = s->out_k.n = s->out_m.n = 0;
+        for (i = 0; i < s->n; i++) s->step_kicks[i] = s->moved[i] = 0;
+    }
+    while (s->taken < budget) {
+        i = sw_earliest(s, &bt, &bk);
+        if (i < 0) break;
+        if (s->has_end[0] && bt > s->end[0]) {
+            if ((rc = sw_finish_all(s))) return rc;
+            break;
+        }
+        if (bt == INFINITY || bt > horizon) break;
+        if (!(bt < SW_MAX_TIME)) {
+            info[0] = i;
+            return HK_TOO_LONG;
+        }
+        if ((rc = sw_take(s, i, bt, bk == 1, info))) return rc;
+    }
+    sw_statuses(s, quiet, st, seen);
+    return HK_OK;
+}
+
+/* What the step sent: kick times, kicks (clock stamp leader), messages (clock arcs), arcs,
+ * and which clocks took an event (n). */
+void hk_sub_out(const Sub *s, const void **ptr, int64_t *count)
+{
+    ptr[0] = s->out_t.a; ptr[1] = s->out_k.a; ptr[2] = s->out_m.a; ptr[3] = s->out_arcs.a;
+    ptr[4] = s->moved;
+    count[0] = s->out_t.n; count[1] = s->out_m.n / 2; count[2] = s->out_arcs.n / 6;
+}
+
+/* SubWall.blocked_at */
+double hk_sub_next(const Sub *s)
+{
+    double bt;
+    int bk;
+    sw_earliest(s, &bt, &bk);
+    return bt;
 }

@@ -24,7 +24,7 @@ from huygens_ros.sim import wall as _wall
 from huygens_ros.sim.params import ClockParams, WallParams
 from huygens_ros.sim.pendulum import _NOISE_BLOCK, INF, Pendulum, clock_rng, common_rng
 
-_ABI = 4
+_ABI = 5
 _OK, _FULL_IMPACTS, _FULL_PHASE, _NOISE, _SIM_ERROR, _TOO_LONG = 0, 1, 2, 3, -1, -3
 # Past ~9.2e9 s a stamp in ns leaves int64 (the kernel checks): such runs, and any too big
 # to hold in memory anyway, are left to Python's big integers.

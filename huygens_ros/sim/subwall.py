@@ -90,6 +90,12 @@ class SubWall:
         pacing), until `kicks` kicks have been taken; then each clock's status if due
         (`quiet` as for a lone clock's step).  Returns what each clock sends, by index."""
         out = [Sent() for _ in range(self.n)]
+        self.take_events(out, horizon=horizon, kicks=kicks)
+        self.statuses(out, quiet=quiet)
+        return out
+
+    def take_events(self, out: list[Sent], *, horizon: float, kicks: int) -> None:
+        """step's events, appended to `out` (a step another stepping began goes on here)."""
         procs = self.procs
         taken = 0
         while taken < kicks:
@@ -115,9 +121,18 @@ class SubWall:
             if (p.state, p.end) != before:
                 self._hand_state(p)
             self._requeue(i)
-        for p, sent in zip(procs, out, strict=True):
+
+    def statuses(self, out: list[Sent], *, quiet: bool) -> None:
+        """step's statuses, due after the events in `out`."""
+        for p, sent in zip(self.procs, out, strict=True):
             sent.status = p.status_due(sent.kicks, sent.moved, quiet=quiet)
-        return out
+
+    def requeue_all(self) -> None:
+        """The clocks' states were set from outside (the compiled sub-wall): queue afresh."""
+        self._key = [None] * self.n
+        self._heap.clear()
+        for i in range(self.n):
+            self._requeue(i)
 
     def _hand_kick(self, i: int, stamp: int) -> None:
         procs, keys = self.procs, self._key
