@@ -639,7 +639,7 @@ enum { SW_RUNNING = 0, SW_STOPPED = 1, SW_DONE = 2 };
 #define SW_NEVER (-1)
 #define SW_NO_END (-1)
 #define SW_HS 7 /* a handed status: promise kicks state end_bits motion time lookahead */
-#define SW_ST 10 /* a step's status row: due, the SW_HS fields, moved, state (always) */
+#define SW_ST 9 /* a step's status row: due, the SW_HS fields, the state (due or not) */
 /* Past this sim time a stamp in ns could leave int64 (subwall_c.py bounds periods and
  * delays so that every promise stays below it): Python's ints take over. */
 #define SW_MAX_TIME 8e9
@@ -1018,7 +1018,8 @@ static void sw_hand_state(Sub *s, int i)
 }
 
 /* ClockProcess.take, then SubWall.step's hand-over.  An error before anything but the
- * pendulum and its unsent arcs changed leaves both as they were: info = (clock, stream). */
+ * pendulum and its unsent arcs changed leaves both as they were: info = (clock, the stream
+ * that ran out, its draw the event starts from). */
 static int sw_take(Sub *s, int i, double t, int knock, int64_t *info)
 {
     Pend *p = &s->P[i], save = *p;
@@ -1040,6 +1041,7 @@ static int sw_take(Sub *s, int i, double t, int knock, int64_t *info)
         info[0] = i;
         info[1] = p->starved;
         *p = save;
+        info[2] = info[1] == 2 ? p->cdraw_i : p->draw_i; /* where the stream resumes */
         acc->n = mark;
         return rc;
     }
@@ -1125,7 +1127,7 @@ static int sw_in_flight(const Sub *s, int i)
     return 0;
 }
 
-/* SubWall.step's statuses: rows of SW_ST (due, status but seen, moved); seen = K. */
+/* SubWall.step's statuses: rows of SW_ST; seen = K. */
 static void sw_statuses(Sub *s, int quiet, int64_t *st, int64_t *seen)
 {
     int i;
@@ -1138,8 +1140,7 @@ static void sw_statuses(Sub *s, int quiet, int64_t *st, int64_t *seen)
                 due = s->step_kicks[i] || s->moved[i] || !sw_in_flight(s, i);
         }
         row[0] = due;
-        row[8] = s->moved[i];
-        row[9] = s->state[i];
+        row[8] = s->state[i];
         if (!due) continue;
         sw_status(s, i, row + 1);
         s->dirty[i] = s->urgent[i] = 0;

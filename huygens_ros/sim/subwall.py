@@ -7,7 +7,7 @@ index), each through its own :class:`~huygens_ros.sim.lockstep.ClockProcess`, so
 clock's pendulum, impacts, motion and status are what they are when it runs alone.  A
 clock's kick is handed to the others at once; a change of state (a stop, the run's end)
 is handed to them as its status would be.  What the lockstep checks cost per event (every
-peer's word) is not paid here.
+peer's word) is not paid here.  :mod:`huygens_ros.sim.subwall_c` takes the same steps in C.
 """
 
 from __future__ import annotations

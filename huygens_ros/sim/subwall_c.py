@@ -23,6 +23,7 @@ from typing import cast
 
 import numpy as np
 
+from huygens_ros.errors import ParameterError
 from huygens_ros.sim import fast
 from huygens_ros.sim.lockstep import ClockProcess, ClockState, Kick, Status
 from huygens_ros.sim.pendulum import _NOISE_BLOCK
@@ -39,7 +40,7 @@ from huygens_ros.sim.subwall_state import (
 
 _OK, _NOISE, _NOMEM = 0, 3, -2
 _DONE = int(ClockState.DONE)
-_ST = 10  # the kernel's SW_ST: a step's status row
+_ST = 9  # the kernel's SW_ST: a step's status row (due, status, state)
 
 
 def _bind(lib: ctypes.CDLL | None) -> ctypes.CDLL | None:
@@ -89,7 +90,7 @@ class CompiledSubWall:
         assert _LIB is not None
         why = unsupported(wall.procs)
         if why is not None:
-            raise ValueError(f"the kernel cannot step this sub-wall: {why}")
+            raise ParameterError("compiled sub-wall", why, "clocks as a host of all makes them")
         self.python = wall
         self.procs = wall.procs
         self.n = n = wall.n
@@ -114,11 +115,10 @@ class CompiledSubWall:
             raise MemoryError("no memory for the compiled sub-wall")
         self._st = np.zeros((n, _ST), dtype=np.int64)
         self._seen = np.zeros(n, dtype=np.int64)
-        self._info = np.zeros(2, dtype=np.int64)
+        self._info = np.zeros(3, dtype=np.int64)
         self._args = (self._st.ctypes.data, self._seen.ctypes.data, self._info.ctypes.data)
         self._ptr = (ctypes.c_void_p * 5)()
         self._count = (ctypes.c_int64 * 3)()
-        self._rows: list[list[int]] = []
 
     @property
     def compiled(self) -> bool:
@@ -145,7 +145,7 @@ class CompiledSubWall:
             rc = lib.hk_sub_step(h, horizon, kicks, int(quiet), fresh, *self._args)
             if rc != _NOISE:
                 break
-            self._more_draws(int(info[0]), int(info[1]))
+            self._more_draws(int(info[0]), int(info[1]), int(info[2]))
             fresh = 0
         if rc == _NOMEM:
             raise MemoryError("no memory for the compiled sub-wall's step")
@@ -157,8 +157,7 @@ class CompiledSubWall:
             self.python.take_events(out, horizon=horizon, kicks=kicks - taken)
             self.python.statuses(out, quiet=quiet)
             return out
-        self._statuses(out)
-        if all(row[9] == _DONE for row in self._rows):
+        if self._statuses(out):
             self._hand_back()
         return out
 
@@ -185,13 +184,16 @@ class CompiledSubWall:
                 at += count
         return out
 
-    def _statuses(self, out: list[Sent]) -> None:
+    def _statuses(self, out: list[Sent]) -> bool:
+        """The step's statuses into `out`; whether every clock is done."""
         seen = tuple(self._seen.tolist())
-        self._rows = rows = self._st.tolist()
-        for i, (row, sent) in enumerate(zip(rows, out, strict=True)):
+        done = True
+        for i, (row, sent) in enumerate(zip(self._st.tolist(), out, strict=True)):
             if row[0]:
                 sent.status = Status(i, row[1], row[2], STATES[row[3]], row[4], row[5],
                                      row[6], seen, row[7])
+            done = done and row[8] == _DONE
+        return done
 
     # -- noise and the hand-back -----------------------------------------------------------
     def _hand_draws(self, i: int, which: int, draws: np.ndarray, at: int) -> None:
@@ -199,16 +201,15 @@ class CompiledSubWall:
         self._draws[i][which - 1] = arr  # the kernel reads it in place
         self._lib.hk_sub_draws(self._h, i, which, arr.ctypes.data, len(arr), at)
 
-    def _more_draws(self, i: int, which: int) -> None:
-        """The next block of a stream, drawn from the pendulum's generator as it draws."""
+    def _more_draws(self, i: int, which: int, at: int) -> None:
+        """A stream that ran out during an event: the draws from where that event began,
+        then the next block of the pendulum's generator (drawn as the pendulum would)."""
         q = self.procs[i].pendulum
-        if which == 1:
-            q._draws, q._draw_i = q._rng.standard_normal(_NOISE_BLOCK), 0
-            self._hand_draws(i, 1, q._draws, 0)
-        else:
-            assert q._crng is not None
-            q._cdraws, q._cdraw_i = q._crng.standard_normal(_NOISE_BLOCK), 0
-            self._hand_draws(i, 2, q._cdraws, 0)
+        rng = q._rng if which == 1 else q._crng
+        old = self._draws[i][which - 1]
+        assert rng is not None and old is not None
+        self._hand_draws(i, which, np.concatenate([old[at:], rng.standard_normal(_NOISE_BLOCK)]),
+                         0)
 
     def _arrays(self) -> Arrays:
         assert self._h is not None
@@ -223,6 +224,12 @@ class CompiledSubWall:
     def _hand_back(self) -> None:
         """The clocks' processes take the kernel's state; Python steps them from now on."""
         apply(self._arrays(), self.procs)
+        for p, (own, common) in zip(self.procs, self._draws, strict=True):
+            # The streams as the kernel read them (apply set the indices into them).
+            if own is not None:
+                p.pendulum._draws = own
+            if common is not None:
+                p.pendulum._cdraws = common
         self.python.requeue_all()
         self._free()
         self._h = None

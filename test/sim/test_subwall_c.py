@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from lockstep_harness import delayed_trio
 
-from huygens_ros.errors import SimulationError
+from huygens_ros.errors import ParameterError, SimulationError
 from huygens_ros.sim.lockstep import ClockProcess
 from huygens_ros.sim.params import PAPER_ALPHA, PAPER_OMEGA, PAPER_RHO, ClockParams, WallParams
 from huygens_ros.sim.pendulum import INF
@@ -59,9 +59,10 @@ def sent_of(out: list[Sent]) -> list[tuple[Any, ...]]:
 def state_of(p: ClockProcess) -> dict[str, Any]:
     """Everything of a clock's process that its future events, messages and end depend on."""
     q = p.pendulum
-    pend = {k: getattr(q, k) for k in q.__slots__ if k not in ("_draws", "_cdraws", "_rng",
-                                                                 "_crng")}
-    pend["draws"] = (q._draws.tolist(), q._cdraws.tolist())
+    pend = {k: getattr(q, k) for k in q.__slots__ if k not in (
+        "_draws", "_cdraws", "_draw_i", "_cdraw_i", "_rng", "_crng")}
+    # The draws still to come, then the generators' (how the first are held is free).
+    pend["draws"] = (q._draws[q._draw_i:].tolist(), q._cdraws[q._cdraw_i:].tolist())
     pend["rngs"] = (q._rng.bit_generator.state,
                     None if q._crng is None else q._crng.bit_generator.state)
     mine = {k: v for k, v in vars(p).items() if k not in (
@@ -185,6 +186,26 @@ def test_long_noisy_runs_draw_the_streams_as_the_pendulums_do() -> None:
     assert py_procs[0].pendulum._draw_i > 0 and py_procs[1].pendulum.cycles > 2048
 
 
+def test_an_event_that_draws_past_the_streams_end() -> None:
+    """An undriven clock knocked after swinging several cycles draws for each of them in
+    one event: the stream runs on from the draws left into the next block."""
+    fast_clock = ClockParams(noise=PAPER_RHO, noise_common=0.1, stop_at_period=3,
+                             stop_mode="run_down")
+    clocks = [ClockParams(omega=PAPER_OMEGA / 5, noise_common=0.1), fast_clock]
+    case = Case(clocks, WallParams.uniform(2, PAPER_ALPHA), 12, 4)
+    for left in range(30, 36):
+        py_procs, c_procs = procs_of(case), procs_of(case)
+        for p in (py_procs[1], c_procs[1]):
+            # A short block (the same for both) ends the own and the common stream early.
+            p.pendulum._draws = np.random.default_rng(left).standard_normal(left)
+            p.pendulum._cdraws = np.random.default_rng(left).standard_normal(left + 3)
+            p.pendulum._draw_i = p.pendulum._cdraw_i = 0
+        ref = drive(SubWall(py_procs), _budget(3))
+        assert drive(sub_wall(c_procs), _budget(3)) == ref
+        assert [state_of(p) for p in c_procs] == [state_of(p) for p in py_procs]
+        assert py_procs[1].pendulum.cycles > left + 3
+
+
 def test_handing_the_clocks_back_mid_run_changes_nothing() -> None:
     case = _case(spread(8, noise=PAPER_RHO, common=0.1), 20, 5)
     ref = drive(SubWall(procs_of(case)), stepping(1))
@@ -266,5 +287,5 @@ def test_what_the_kernel_does_not_step_is_left_to_python() -> None:
     gone = procs_of(case)
     gone[0].gone[1] = True
     assert "without a peer" in str(unsupported(SubWall(gone).procs))
-    with pytest.raises(ValueError, match="cannot step"):
+    with pytest.raises(ParameterError, match="compiled sub-wall"):
         CompiledSubWall(SubWall(gone))
