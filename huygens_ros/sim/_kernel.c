@@ -1,8 +1,10 @@
-/* Whole runs of huygens_ros.wall.Wall in C, bit-identical to the Python reference.
+/* Whole runs of huygens_ros.wall.Wall in C, bit-identical to the Python reference, and
+ * the sub-wall's steps (huygens_ros.sim.subwall, below).
  *
- * Every function below mirrors one in pendulum.py / wall.py operation for operation,
- * in the same order, because the goal is equality of every bit, not closeness.  Build
- * flags forbid FMA contraction and fast-math.  Loaded with ctypes (fast.py): plain C.
+ * Every function below mirrors one in pendulum.py / wall.py (subwall.py / lockstep.py)
+ * operation for operation, in the same order, because the goal is equality of every bit,
+ * not closeness.  Build flags forbid FMA contraction and fast-math.  Loaded with ctypes
+ * (fast.py, subwall_c.py): plain C.
  *
  * What Python does differently from a naive C port, and we therefore copy:
  *  - math.hypot is CPython's own vector_norm, not libm hypot (py_hypot below);
@@ -628,7 +630,7 @@ done:
  * huygens_ros.sim.subwall.SubWall in C: every clock of a run in one process, each with the
  * ClockProcess state that its kicks, motion and statuses are drawn from, taking events in
  * the core's order.  The host marks every clock local to every other, so a status is due
- * only as lockstep.ClockProcess.status_due then decides (subwall_c.py checks the rest).
+ * only as lockstep.ClockProcess.status_due then decides (subwall_state.py checks the rest).
  * Every clock hears every kick at once: what each has heard of clock j (seen[j], j's recent
  * stamps, its last kick) is one value for all, kept once.  An event that would need more
  * noise draws than the stream handed in, or that Python must take (its error), is undone
