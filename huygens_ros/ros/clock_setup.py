@@ -133,7 +133,18 @@ def check_clock(given: Mapping[str, object], *, clocks: int) -> ClockParams:
     _check_swing(values)
     core = core_params(values)
     _check_wall(values, clocks)
+    _check_lead(values, core.period)
     return core
+
+
+def _check_lead(values: Values, period: float) -> None:
+    """The analyzer acks as far as every clock's motion has come, and a clock sends its
+    motion every motion_every kicks: a lead shorter than that gap holds the run for ever."""
+    lead, every = values.number("flow_lead"), values.integer("motion_every")
+    gap = (every + 1) * period
+    _require("flow_lead", lead, lead > gap,
+             f"> (motion_every + 1) periods of the clock = {gap:.6g} s (the analyzer acks "
+             "only as far as every clock's motion has come)")
 
 
 def clock_setup(given: Mapping[str, object], *, index: int) -> ClockSetup:

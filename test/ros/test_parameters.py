@@ -270,6 +270,17 @@ def test_setup_refuses_what_the_launcher_refuses() -> None:
         clock_setup.clock_setup({"clocks": 1}, index=0)
 
 
+def test_a_flow_lead_shorter_than_the_motion_gap_is_refused() -> None:
+    """Acks follow the clocks' motion, sent every motion_every kicks: a shorter lead would
+    hold the run for ever (a 16-clock run with flow_lead 8 s did)."""
+    period = clock_setup.check_clock({}, clocks=2).period
+    with pytest.raises(ParameterError, match="'flow_lead'.*motion_every"):
+        clock_setup.check_clock({"flow_lead": 8.0}, clocks=16)
+    clock_setup.check_clock({"flow_lead": 9.5 * period, "motion_every": 8}, clocks=16)
+    with pytest.raises(ParameterError, match="'flow_lead'"):
+        clock_setup.check_clock({"flow_lead": 9.5 * period, "motion_every": 9}, clocks=2)
+
+
 # -- the README -----------------------------------------------------------------------------
 def test_the_readme_tables_are_the_generated_ones() -> None:
     text = README.read_text(encoding="utf-8")
