@@ -32,11 +32,15 @@ class Sequencer:
         self.sent: list[int] | None = None  # crossings the photogate had sent per clock
         self.mark = -math.inf
         self.done = False
+        self._short = 0  # clocks with fewer crossings in than the photogate had sent
         self._heap: list[tuple[float, int, int, int, str]] = []
         self._seq = 0
 
     def crossing(self, clock: int, t: float) -> None:
         self.received[clock] += 1
+        sent = self.sent
+        if sent is not None and clock < len(sent) and self.received[clock] == sent[clock]:
+            self._short -= 1
         self._push(t, CROSSING, clock, "")
 
     def stop(self, clock: int, t: float, how: str) -> None:
@@ -53,25 +57,26 @@ class Sequencer:
 
     def gate(self, mark: float, sent: Sequence[int], *, done: bool) -> None:
         self.mark, self.sent, self.done = mark, list(sent), done
+        self._short = sum(1 for r, c in zip(self.received, self.sent, strict=False) if r < c)
 
     def _push(self, t: float, kind: int, clock: int, how: str) -> None:
         # Ties: crossings before stops, then by clock; seq keeps the rest stable.
         self._seq += 1
         heapq.heappush(self._heap, (t, kind, clock, self._seq, how))
 
-    def _complete(self) -> bool:
-        if self.sent is None:
-            return False
-        return all(r >= s for r, s in zip(self.received, self.sent, strict=False))
-
     def ready(self) -> Iterator[tuple[float, int, int, str]]:
         """(t, kind, clock, how) of every input that can no longer be overtaken."""
+        # Called on every input: the cheap refusals first (nothing held, the earliest held
+        # past the gate's mark, a crossing the gate sent still on its way).
+        if not self._heap:
+            return
         if not self.gated:
             limit = math.inf
-        elif self._complete():
-            limit = min(math.inf if self.done else self.mark, *self.running_at)
         else:
-            return
+            if self.sent is None or self._short or (
+                    not self.done and self._heap[0][0] > self.mark):
+                return
+            limit = min(math.inf if self.done else self.mark, *self.running_at)
         while self._heap and self._heap[0][0] <= limit:
             t, kind, clock, _, how = heapq.heappop(self._heap)
             yield t, kind, clock, how

@@ -143,3 +143,46 @@ def test_a_clock_that_has_not_spoken_holds_everything_back() -> None:
     assert released(seq) == []
     seq.running(1, 1.0)
     assert released(seq) == [(1.0, CROSSING, 0, "")]
+
+
+def _released_by_definition(heap: list[tuple[float, int, int, str]], received: list[int],
+                            sent: list[int] | None, mark: float, done: bool,
+                            running_at: list[float]) -> list[tuple[float, int, int, str]]:
+    """What `ready` must release, from the rule itself (no bookkeeping)."""
+    if sent is None or any(r < s for r, s in zip(received, sent, strict=False)):
+        return []
+    limit = min(np.inf if done else mark, *running_at)
+    return [e for e in sorted(heap) if e[0] <= limit]
+
+
+def test_what_is_released_is_the_rule_whatever_the_order_of_calls() -> None:
+    """The sequencer's counts kept as it goes agree with the rule computed afresh, over
+    random streams of crossings, stops, running times and gate statuses."""
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        n = int(rng.integers(1, 5))
+        seq = Sequencer(n, watch_stops=bool(rng.integers(2)))
+        held: list[tuple[float, int, int, str]] = []
+        received, sent = [0] * n, None
+        for _ in range(60):
+            op, k, t = int(rng.integers(5)), int(rng.integers(n)), float(rng.integers(40))
+            if op == 0:
+                seq.crossing(k, t)
+                received[k] += 1
+                held.append((t, CROSSING, k, ""))
+            elif op == 1:
+                seq.stop(k, t, "stopped")
+                held.append((t, STOP, k, "stopped"))
+            elif op == 2:
+                seq.running(k, t)
+            elif op == 3:
+                sent = [int(x) for x in rng.integers(0, 4, size=n)]
+                seq.gate(t, sent, done=bool(rng.integers(4) == 0))
+            else:
+                seq.settled(k)
+            want = _released_by_definition(held, received, sent, seq.mark, seq.done,
+                                           seq.running_at)
+            got = [(t_, kind, c, how) for t_, kind, c, how in seq.ready()]
+            assert sorted(got) == want
+            for e in want:
+                held.remove(e)
