@@ -145,7 +145,8 @@ LOSS_TIMEOUT_PARAM = Param("loss_timeout", "double", LOSS_TIMEOUT, "a suspect pe
                            "this long is lost and the run goes on without it", unit="s",
                            range=POSITIVE)
 FLOW_LEAD = Param("flow_lead", "double", 100.0, "simulated time a producer may run ahead of "
-                  "the analyzer's ack (flow control)", unit="s", range=POSITIVE)
+                  "the analyzer's ack (flow control)", unit="s", range=POSITIVE,
+                  constraint="for a clock: > (motion_every + 1) of its periods")
 STARTUP_TIMEOUT = Param("startup_timeout", "double", 30.0, "wait for the listeners and peers "
                         "before giving up (exit code 3)", unit="s", range=POSITIVE)
 WITH_ANALYZER = Param("with_analyzer", "bool", False, "an analyzer listens: wait for it, "
