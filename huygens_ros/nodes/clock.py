@@ -92,6 +92,7 @@ class ClockNode(Node):
         self.motion_sent = 0
         self.callbacks = 0
         self.status_refresh = Refresh(REFRESH, now=time.monotonic())
+        self.last_status: Status | None = None
         self.watcher: Watcher | None = None
         if not placement.hosted:
             self._subscribe(data, status)
@@ -193,8 +194,7 @@ class ClockNode(Node):
         for k in kicks:
             self.pub_impact.publish(convert.impact_msg(k.stamp, me))
         if status is not None:
-            self.pub_status.publish(convert.status_msg(status))
-            self.status_refresh.sent(time.monotonic())
+            self.publish_status(status)
         for k in kicks:
             if k.leader:
                 self.pub_clock.publish(convert.clock_msg(k.stamp))
@@ -203,10 +203,16 @@ class ClockNode(Node):
         self.kicks_sent += len(kicks)
         self.motion_sent += len(motion)
 
+    def publish_status(self, status: Status) -> None:
+        self.pub_status.publish(convert.status_msg(status))
+        self.last_status = status
+        self.status_refresh.sent(time.monotonic())
+
     def refresh_status(self, now: float) -> None:
-        """Quiet for a while: the latest status again, in case the last one was lost."""
-        if self.status_refresh.due(now):
-            self.pub_status.publish(convert.status_msg(self.proc.make_status()))
+        """Quiet for a while: the last status sent, again, in case it was lost.  The one
+        sent, not one made now: a compiled sub-wall leaves `proc` behind while it steps."""
+        if self.last_status is not None and self.status_refresh.due(now):
+            self.pub_status.publish(convert.status_msg(self.last_status))
 
     def on_shutdown(self) -> None:
         flush_publishers((self.pub_impact, self.pub_status, self.pub_motion, self.pub_clock))
@@ -222,9 +228,10 @@ def loop(node: ClockNode, executor) -> int:  # noqa: ANN001
                 f"{p.topic_name} has {p.get_subscription_count()}/{k}"
                 for p, k in node.expected.items() if p.get_subscription_count() < k))
             return 3
-    node.pub_status.publish(convert.status_msg(node.proc.make_status()))
+    node.publish_status(node.proc.make_status())
     while not node.proc.ready:
         spin(executor, node, 0.01)
+        node.refresh_status(time.monotonic())
         if time.monotonic() > deadline:
             missing = [node.names[j] for j, s in enumerate(node.proc.status)
                        if s is None and j != node.me]

@@ -31,7 +31,7 @@ from huygens_ros.errors import ForeignMessageError, ParameterError
 from huygens_ros.nodes.clock import ClockNode, Placement
 from huygens_ros.nodes.common import drain, flush_publishers, run_node, spin
 from huygens_ros.nodes.watch import Watcher, foreign, went_back
-from huygens_ros.ros import cdr, convert, qos, topics
+from huygens_ros.ros import cdr, qos, topics
 from huygens_ros.sim.lockstep import ClockState, Kick, Status
 from huygens_ros.sim.subwall import SubWall
 from huygens_ros.sim.subwall_c import CompiledSubWall, sub_wall
@@ -296,12 +296,14 @@ def loop(host: ClockHost, executor) -> int:  # noqa: ANN001
                 if p.get_subscription_count() < k))
             return 3
     for c in host.clocks:
-        c.pub_status.publish(convert.status_msg(c.proc.make_status()))
+        c.publish_status(c.proc.make_status())
         host._hand_over(c, [])
     for c in host.clocks:
         host._catch_up(c)
     while not all(c.proc.ready for c in host.clocks):
         spin(executor, host, 0.01)
+        for c in host.clocks:
+            c.refresh_status(time.monotonic())
         if time.monotonic() > deadline:
             proc = host.clocks[0].proc
             missing = [host.names[j] for j in host.remote if proc.status[j] is None]

@@ -9,7 +9,7 @@
   its recovery of a port whose reader stalls past one second can hang the sender
   (eProsima/Fast-DDS#6485; a stalled reader is what the trust tests make), a process killed
   leaves its segments in /dev/shm for good (about 0.5 MB each), and a hang in it was measured
-  here at teardown.  README "Loopback DDS" has the measurements.
+  here at teardown.  README "Network" has the measurements.
 -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>

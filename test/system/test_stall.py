@@ -134,6 +134,39 @@ def test_a_run_that_stops_moving_ends_saying_what_it_waits_for(
         assert raws[-1] == raws[-2] == raws[-3], topic
 
 
+def test_a_wall_in_one_process_repeats_only_the_statuses_it_sent(
+    rigs: StartRig, tmp_path: Path
+) -> None:
+    """Three clocks in one host (the sub-wall) wait while the analyzer is stopped: what
+    they send again is the last status each sent, never an older state (a compiled
+    sub-wall leaves the Python clocks behind while it steps); the run stays the core's."""
+    from std_msgs.msg import Int64MultiArray
+
+    from huygens_ros.sim.lockstep import Status
+    from huygens_ros.studies.exactness import same_as_core
+
+    bag = tmp_path / "bag"
+    rig = rigs("run", "--clocks", "3", "--periods", str(PERIODS), "--rate", "200",
+               "--record", str(bag), "--summary", str(tmp_path / "s.json"))
+    obs = Observer(rig.announced_domain())
+    heard = {c: obs.listen(topics.lockstep(c), Int64MultiArray)
+             for c in ("clock_1", "clock_2", "clock_3")}
+    try:
+        wait_for(lambda: obs.count("clock_2") >= 200, 60, "clock_2 knocking")
+        stall(rig.children()["analyzer"], 3.0)  # the host waits for acks meanwhile
+        assert rig.wait(120) == 0, rig.text[-2000:]
+    finally:
+        obs.close()
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["complete"] is True and summary["exact"] is True, summary["reason"]
+    assert same_as_core(bag)
+    for c, got in heard.items():
+        statuses = [Status.decode(list(d), 3) for d in got]
+        seen = [(s.time, s.kicks) for s in statuses]  # as they came, one writer each
+        assert seen == sorted(seen) and len(seen) > 10, c
+        assert any(list(a) == list(b) for a, b in zip(got, got[1:])), c  # sent again
+
+
 @contextlib.contextmanager
 def by_hand(
     tmp_path: Path, cfg: Path, *run_args: str, env_of: dict[str, dict[str, str]] | None = None
