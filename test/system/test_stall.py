@@ -164,7 +164,8 @@ def test_a_wall_in_one_process_repeats_only_the_statuses_it_sent(
         statuses = [Status.decode(list(d), 3) for d in got]
         seen = [(s.time, s.kicks) for s in statuses]  # as they came, one writer each
         assert seen == sorted(seen) and len(seen) > 10, c
-        assert any(list(a) == list(b) for a, b in zip(got, got[1:])), c  # sent again
+        # Sent again: the same numbers twice in a row.
+        assert any(list(a) == list(b) for a, b in zip(got, got[1:], strict=False)), c
 
 
 @contextlib.contextmanager
