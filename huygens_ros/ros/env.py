@@ -31,12 +31,9 @@ _LOCK_DIR = Path(tempfile.gettempdir()) / "huygens_ros-domains"
 # is a participant's unicast metatraffic port; Fast DDS binds it on every address.
 PB, DG, PG, D1 = 7400, 250, 2, 10
 PROBED_PARTICIPANTS = 4
-# Fast DDS's reliability timing off loopback (see the file); a user's own file wins.
+# Fast DDS's reliability timing (see the file); a user's own file wins.
 FASTDDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
-# Loopback without Fast DDS's shared-memory transport (see the file).
-LOOPBACK_PROFILE = Path(__file__).with_name("fastdds_loopback.xml")
 PROFILE_ENV = "FASTDDS_DEFAULT_PROFILES_FILE"
-RANGE_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 
 
 class DomainInUse(HuygensError):
@@ -57,27 +54,12 @@ def ros_defaults(env: MutableMapping[str, str] | None = None) -> MutableMapping[
     """
     if env is None:
         env = os.environ
-    if env.get(PROFILE_ENV) == str(LOOPBACK_PROFILE) and (
-            env.get(RANGE_ENV) != "SYSTEM_DEFAULT" or env.get("ROS_STATIC_PEERS")):
-        # Set by an earlier call (this process's own environment, inherited), for a range
-        # since changed: the loopback profile would keep the new range on loopback.
-        del env[PROFILE_ENV]
-        if env.get(RANGE_ENV) == "SYSTEM_DEFAULT":
-            env[RANGE_ENV] = "LOCALHOST"
-    env.setdefault(RANGE_ENV, "LOCALHOST")
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    if (env[RANGE_ENV] == "LOCALHOST" and env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"
-            and env.get(PROFILE_ENV, str(LOOPBACK_PROFILE)) == str(LOOPBACK_PROFILE)
-            and not env.get("ROS_STATIC_PEERS")
-            and LOOPBACK_PROFILE.is_file()):
-        # LOCALHOST as Fast DDS gives it here, but over UDP only: rmw_fastrtps's own
-        # LOCALHOST adds the shared-memory transport, which no profile can take away.
-        env[RANGE_ENV] = "SYSTEM_DEFAULT"
-        env[PROFILE_ENV] = str(LOOPBACK_PROFILE)
     # Measured here: asynchronous publishing costs less CPU (57 against 92 us a publish)
     # but more than doubles the round trip (709 against 295 us); lockstep needs latency.
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
-    if leaves_host(env) and FASTDDS_PROFILE.is_file():
+    if FASTDDS_PROFILE.is_file():
         env.setdefault(PROFILE_ENV, str(FASTDDS_PROFILE))
     prefix = sys.prefix
     paths = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
@@ -88,15 +70,9 @@ def ros_defaults(env: MutableMapping[str, str] | None = None) -> MutableMapping[
 
 def leaves_host(env: Mapping[str, str]) -> bool:
     """Whether DDS may reach other hosts (the user's choice): then packets can be lost,
-    and Fast DDS's reliability timing is huygens_ros's (on loopback its own is cheaper)."""
-    return not loopback_only(env) or bool(env.get("ROS_STATIC_PEERS"))
-
-
-def loopback_only(env: Mapping[str, str]) -> bool:
-    """Whether discovery stays on this host: LOCALHOST, or huygens_ros's loopback profile."""
-    range_ = env.get(RANGE_ENV, "LOCALHOST")
-    return range_ == "LOCALHOST" or (
-        range_ == "SYSTEM_DEFAULT" and env.get(PROFILE_ENV) == str(LOOPBACK_PROFILE))
+    and a writer's last samples take longer to be acknowledged."""
+    return (env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST") != "LOCALHOST"
+            or bool(env.get("ROS_STATIC_PEERS")))
 
 
 def metatraffic_port(domain: int, participant: int = 0) -> int:

@@ -18,116 +18,16 @@ from huygens_ros.ros.env import DomainInUse, DomainLease, ros_defaults
 TEST_DOMAINS = range(60, 70)
 
 
-LOOPBACK = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT",
-            "FASTDDS_DEFAULT_PROFILES_FILE": str(ros_env.LOOPBACK_PROFILE)}
-
-
 def test_defaults_are_loopback_fast_dds_and_this_prefix() -> None:
     env: dict[str, str] = {}
     assert ros_defaults(env) is env
-    assert {k: env[k] for k in LOOPBACK} == LOOPBACK  # loopback, without shared memory
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"
     assert env["RMW_FASTRTPS_PUBLICATION_MODE"] == "SYNCHRONOUS"
     assert env["AMENT_PREFIX_PATH"] == sys.prefix
-    assert not ros_env.leaves_host(env)
-    assert ros_defaults(dict(env)) == env  # once is enough
-
-
-@pytest.mark.parametrize("asked", [
-    {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
-    {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", **LOOPBACK},  # the range asked again
-])
-def test_localhost_asked_for_is_given_without_shared_memory(asked: dict[str, str]) -> None:
-    env = ros_defaults(dict(asked))
-    assert {k: env[k] for k in LOOPBACK} == LOOPBACK
-
-
-@pytest.mark.parametrize(("later", "range_"), [
-    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, "SUBNET"),
-    ({"ROS_STATIC_PEERS": "10.0.0.2"}, "LOCALHOST"),
-])
-def test_a_range_asked_for_later_drops_the_loopback_profile(later: dict[str, str],
-                                                            range_: str) -> None:
-    """An environment the defaults were set in once (a process's own, inherited by what it
-    starts) that asks to leave the host gets the off-host profile, not loopback's."""
-    env = ros_defaults({})
-    env.update(later)
-    ros_defaults(env)
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == range_
+    # Loopback loses samples too (a burst fills a reader's shared-memory port): the same
+    # reliability timing as off the host.
     assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(ros_env.FASTDDS_PROFILE)
-    assert ros_env.leaves_host(env)
-
-
-@pytest.mark.parametrize("own", [{"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/mine.xml"},
-                                 {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}])
-def test_localhost_stays_rmws_own_with_the_users_profile_or_rmw(own: dict[str, str]) -> None:
-    env = ros_defaults({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", **own})
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    assert env.get("FASTDDS_DEFAULT_PROFILES_FILE") == own.get("FASTDDS_DEFAULT_PROFILES_FILE")
-    assert not ros_env.leaves_host(env)
-
-
-def test_the_loopback_profile_is_udp_on_127_0_0_1_only() -> None:
-    import xml.etree.ElementTree as ET
-
-    ns = {"f": "http://www.eprosima.com"}
-    root = ET.parse(ros_env.LOOPBACK_PROFILE).getroot()
-    (transport,) = root.findall("f:profiles/f:transport_descriptors/f:transport_descriptor", ns)
-    assert transport.findtext("f:type", "", ns) == "UDPv4"
-    allowed = transport.findall("f:interfaceWhiteList/f:address", ns)
-    assert [a.text for a in allowed] == ["127.0.0.1"]
-    rtps = root.find("f:profiles/f:participant/f:rtps", ns)
-    assert rtps is not None and rtps.findtext("f:useBuiltinTransports", "", ns) == "false"
-    used = [t.text for t in rtps.findall("f:userTransports/f:transport_id", ns)]
-    assert used == [transport.findtext("f:transport_id", "", ns)]
-    for where in ("metatrafficUnicastLocatorList", "initialPeersList"):
-        found = rtps.findall(f"f:builtin/f:{where}/f:locator/f:udpv4/f:address", ns)
-        assert [a.text for a in found] == ["127.0.0.1"], where
-
-
-TALKER = textwrap.dedent("""
-    import os, re, sys, time
-    import rclpy
-    from std_msgs.msg import Int64
-    from huygens_ros.ros.env import ros_defaults
-    ros_defaults()
-    rclpy.init()
-    node = rclpy.create_node("talker_" + sys.argv[1])
-    heard = set()
-    node.create_subscription(Int64, "/t", lambda m: heard.add(m.data), 10)
-    pub = node.create_publisher(Int64, "/t", 10)
-    deadline = time.monotonic() + 30
-    while heard != {1, 2} and time.monotonic() < deadline:
-        pub.publish(Int64(data=int(sys.argv[1])))
-        rclpy.spin_once(node, timeout_sec=0.05)
-    for _ in range(20):  # the other may still wait to hear this one
-        pub.publish(Int64(data=int(sys.argv[1])))
-        rclpy.spin_once(node, timeout_sec=0.05)
-    inodes = {os.readlink(f"/proc/self/fd/{fd}")[8:-1] for fd in os.listdir("/proc/self/fd")
-              if os.path.exists(f"/proc/self/fd/{fd}")}
-    rows = [line.split() for line in open("/proc/net/udp").read().splitlines()[1:]]
-    local = {row[1].split(":")[0] for row in rows if row[9] in inodes}
-    shm = re.findall(r"fastdds_\\w+", open("/proc/self/maps").read())
-    print(sorted(heard), sorted(local), len(shm))
-""")
-
-
-def test_two_processes_talk_over_loopback_udp_alone(tmp_path: Path) -> None:
-    """What the defaults give a real rclpy process: it hears another, every socket it has is
-    bound to 127.0.0.1, and it maps no shared memory of Fast DDS's."""
-    script = tmp_path / "talker.py"
-    script.write_text(TALKER)
-    e = {k: v for k, v in os.environ.items() if k not in ("ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                                          "FASTDDS_DEFAULT_PROFILES_FILE")}
-    with free_test_domain() as lease:
-        e["ROS_DOMAIN_ID"] = str(lease.domain_id)
-        procs = [subprocess.Popen([sys.executable, str(script), str(k)], env=e, text=True,
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-                 for k in (1, 2)]
-        outs = [p.communicate(timeout=60) for p in procs]
-    for p, (out, err) in zip(procs, outs, strict=True):
-        assert p.returncode == 0, err
-        assert out.split("\n")[0] == "[1, 2] ['0100007F'] 0", (out, err)
 
 
 @pytest.mark.parametrize("leave", [{"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"},
@@ -175,7 +75,7 @@ def test_the_process_environment_is_the_default(monkeypatch: pytest.MonkeyPatch)
     monkeypatch.delenv("FASTDDS_DEFAULT_PROFILES_FILE", raising=False)
     monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_mine")
     assert ros_defaults() is os.environ
-    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"  # not Fast DDS's
+    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert os.environ["RMW_IMPLEMENTATION"] == "rmw_mine"
 
 
