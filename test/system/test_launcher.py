@@ -15,6 +15,7 @@ import pytest
 from conftest import BIN, Rig, StartRig, env, pair_config, wait_for
 
 from huygens_ros.bag.reader import open_bag
+from huygens_ros.nodes.common import STOPPED_FLUSH, TEARDOWN_BOUND
 
 REPO = Path(__file__).resolve().parents[2]
 BAG = REPO / "bags" / "fig4_eps1.5e-4"
@@ -67,10 +68,13 @@ def test_nodes_end_with_a_sigkilled_launcher(rigs: StartRig, tmp_path: Path) -> 
     pids = running(rig, tmp_path)
     rig.proc.kill()
     t0 = time.monotonic()
-    wait_for(lambda: not any(alive(p) for p in pids.values()), 10,
+    # A node stopped flushes for STOPPED_FLUSH, finishes its work (the analyzer its bag),
+    # then its teardown is bounded (exit_bound leaves half a second past TEARDOWN_BOUND).
+    bound = STOPPED_FLUSH + TEARDOWN_BOUND + 0.5 + 2.0
+    wait_for(lambda: not any(alive(p) for p in pids.values()), bound + 5,
              "every node to end after its launcher's SIGKILL")
     took = time.monotonic() - t0
-    assert took < 6, f"nodes outlived their launcher by {took:.1f} s"
+    assert took < bound, f"nodes outlived their launcher by {took:.1f} s"
     # They ended through SIGTERM's clean path: the analyzer finalised the bag.
     bag = open_bag(tmp_path / "bag")
     assert bag.topics["/wall/impacts"].count > 20
