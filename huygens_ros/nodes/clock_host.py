@@ -29,7 +29,7 @@ from std_msgs.msg import Header, Int64, Int64MultiArray
 
 from huygens_ros.errors import ForeignMessageError, ParameterError
 from huygens_ros.nodes.clock import ClockNode, Placement
-from huygens_ros.nodes.common import drain, flush_publishers, run_node, spin
+from huygens_ros.nodes.common import drain, error_line, flush_publishers, run_node, spin
 from huygens_ros.nodes.watch import Watcher, foreign, went_back
 from huygens_ros.ros import cdr, qos, topics
 from huygens_ros.sim.lockstep import ClockState, Kick, Status
@@ -348,7 +348,7 @@ def main() -> None:
     try:
         names, processes = parse_args(rclpy.utilities.remove_ros_args(sys.argv)[1:])
     except ParameterError as e:
-        print(f"[clock_host] error: {e}", file=sys.stderr)
+        error_line(f"[clock_host] error: {e}")
         sys.exit(2)
     run_node(lambda: ClockHost(names, processes=processes), loop)
 

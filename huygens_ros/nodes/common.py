@@ -371,6 +371,12 @@ def flush_publishers(publishers, seconds: float | None = None) -> None:  # noqa:
             return
 
 
+def error_line(line: str) -> None:
+    """One line on stderr in one write: a launcher's nodes share its stderr, unbuffered, and
+    print's two writes (the text, then the newline) let another node's line land inside."""
+    sys.stderr.write(line + "\n")
+
+
 N = TypeVar("N", bound=Node)
 # s: the longest a node's teardown may take once its work is delivered (see _teardown).
 TEARDOWN_BOUND = 5.0
@@ -406,15 +412,15 @@ def run_node(factory: Callable[[], N], loop: Callable[[N, Any], int]) -> None:
         else:
             code = loop(node, executor)
     except StartupTimeout as e:
-        print(f"[{node.get_name() if node else 'huygens_ros'}] error: {e}", file=sys.stderr)
+        error_line(f"[{node.get_name() if node else 'huygens_ros'}] error: {e}")
         code = 3
     except HuygensError as e:
-        print(f"[{node.get_name() if node else 'huygens_ros'}] error: {e}", file=sys.stderr)
+        error_line(f"[{node.get_name() if node else 'huygens_ros'}] error: {e}")
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     except ParameterException as e:
-        print(f"[{node.get_name() if node else 'huygens_ros'}] error: {e}", file=sys.stderr)
+        error_line(f"[{node.get_name() if node else 'huygens_ros'}] error: {e}")
         code = 2
     finally:
         code = _deliver(node, code)
@@ -433,7 +439,7 @@ def _deliver(node: Node | None, code: int) -> int:
     except KeyboardInterrupt:
         pass  # a second Ctrl-C while closing: close what we can, quietly
     except Exception as e:  # noqa: BLE001  (shutdown must finish; say what broke)
-        print(f"[{node.get_name()}] error while shutting down: {e}", file=sys.stderr)
+        error_line(f"[{node.get_name()}] error while shutting down: {e}")
         return code or 1
     return code
 
