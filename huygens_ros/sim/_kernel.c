@@ -649,32 +649,35 @@ enum { SW_RUNNING = 0, SW_STOPPED = 1, SW_DONE = 2 };
 typedef struct { double *a; int64_t n, cap; } Buf;
 typedef struct { int64_t *a; int64_t n, cap; } IBuf;
 
+/* Room for `need` items of `size` bytes in *a (capacity *cap), doubling as it grows. */
+static int grow(void **a, int64_t *cap, int64_t need, size_t size)
+{
+    if (need <= *cap) return HK_OK;
+    int64_t c = *cap ? 2 * *cap : 64;
+    while (c < need) c *= 2;
+    void *p = realloc(*a, (size_t)c * size);
+    if (!p) return HK_NOMEM;
+    *a = p;
+    *cap = c;
+    return HK_OK;
+}
+
 static int buf_put(Buf *b, const double *x, int64_t k)
 {
-    if (b->n + k > b->cap) {
-        int64_t cap = b->cap ? 2 * b->cap : 64;
-        double *a;
-        while (cap < b->n + k) cap *= 2;
-        a = realloc(b->a, (size_t)cap * sizeof(double));
-        if (!a) return HK_NOMEM;
-        b->a = a;
-        b->cap = cap;
-    }
+    void *a = b->a;
+    int rc = grow(&a, &b->cap, b->n + k, sizeof(double));
+    b->a = a;
+    if (rc != HK_OK) return rc;
     for (int64_t m = 0; m < k; m++) b->a[b->n++] = x[m];
     return HK_OK;
 }
 
 static int ibuf_put(IBuf *b, const int64_t *x, int64_t k)
 {
-    if (b->n + k > b->cap) {
-        int64_t cap = b->cap ? 2 * b->cap : 64;
-        int64_t *a;
-        while (cap < b->n + k) cap *= 2;
-        a = realloc(b->a, (size_t)cap * sizeof(int64_t));
-        if (!a) return HK_NOMEM;
-        b->a = a;
-        b->cap = cap;
-    }
+    void *a = b->a;
+    int rc = grow(&a, &b->cap, b->n + k, sizeof(int64_t));
+    b->a = a;
+    if (rc != HK_OK) return rc;
     for (int64_t m = 0; m < k; m++) b->a[b->n++] = x[m];
     return HK_OK;
 }
