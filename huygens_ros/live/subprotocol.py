@@ -12,8 +12,11 @@ through untouched.
 
 from __future__ import annotations
 
+import fcntl
 import re
 import socket
+import struct
+import termios
 import threading
 import time
 from collections.abc import Callable
@@ -21,6 +24,10 @@ from collections.abc import Callable
 SDK_NAME = "foxglove.sdk.v1"
 OLD_NAME = "foxglove.websocket.v1"
 MAX_HEADER = 64 * 1024  # bytes: a handshake longer than this is no viewer's
+# Looks in a row that find nothing new gone down and nothing held: quiet is judged by
+# the looks, not by the clock, so a stall of the whole process (a long collection, a
+# throttled container) between two looks is not taken for a server with nothing to send.
+CALM_LOOKS = 5
 _PROTOCOL = re.compile(rb"^(sec-websocket-protocol:)([^\r\n]*)(?=\r?\n)",
                        re.IGNORECASE | re.MULTILINE)
 
@@ -57,8 +64,7 @@ class SubprotocolFront:
         self.sock = socket.create_server((host, port), reuse_port=False)
         self.port: int = self.sock.getsockname()[1]
         self._closed = threading.Event()
-        self._relays: list[threading.Thread] = []
-        self.last_down = 0.0  # monotonic s: when the server last sent a viewer something
+        self._links: list[_Link] = []
         self._thread = threading.Thread(target=self._accept, name="foxglove-front", daemon=True)
         self._thread.start()
 
@@ -71,14 +77,21 @@ class SubprotocolFront:
         self.sock.close()
 
     def wait_quiet(self, quiet: float, *, within: float) -> None:
-        """Wait until the server has sent the viewers nothing for `quiet` s (or `within`
-        s have passed): what it holds has gone out.  No viewer, no wait."""
+        """Wait until what the server has sent has reached the viewers: `CALM_LOOKS` looks
+        over `quiet` s in a row find no new byte relayed and none waiting (or `within` s
+        have passed).  No viewer, no wait."""
         deadline = time.monotonic() + within
-        while any(r.is_alive() for r in self._relays):
-            now = time.monotonic()
-            if now - self.last_down >= quiet or now >= deadline:
+        calm, seen = 0, -1
+        while any(link.thread.is_alive() for link in self._links):
+            if time.monotonic() >= deadline:
                 return
-            time.sleep(min(quiet, deadline - now) / 4)
+            down = sum(link.down for link in self._links)
+            held = any(link.holding() for link in self._links)
+            calm = calm + 1 if down == seen and not held else 0
+            if calm >= CALM_LOOKS:
+                return
+            seen = down
+            time.sleep(quiet / CALM_LOOKS)
 
     def _accept(self) -> None:
         while not self._closed.is_set():
@@ -86,13 +99,16 @@ class SubprotocolFront:
                 client, _ = self.sock.accept()
             except OSError:
                 return
-            relay = threading.Thread(target=self._serve, args=(client,), daemon=True)
-            self._relays = [r for r in self._relays if r.is_alive()] + [relay]
-            relay.start()
+            link = _Link()
+            link.thread = threading.Thread(target=self._serve, args=(client, link),
+                                           daemon=True)
+            self._links = [k for k in self._links if k.thread.is_alive()] + [link]
+            link.thread.start()
 
-    def _serve(self, client: socket.socket) -> None:
+    def _serve(self, client: socket.socket, link: _Link) -> None:
         try:
             with client, socket.create_connection(("127.0.0.1", self.upstream)) as server:
+                link.server = server
                 for s in (client, server):
                     s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
                 head, rest = self._head(client)
@@ -103,14 +119,11 @@ class SubprotocolFront:
                     client.sendall(rewrite_response(answer) + rest)
                 up = threading.Thread(target=_pump, args=(client, server), daemon=True)
                 up.start()
-                _pump(server, client, on_data=self._sent)
+                _pump(server, client, link)
                 up.join()
         except (OSError, ValueError) as e:
             if not self._closed.is_set():
                 self.on_error(f"viewer connection: {e}")
-
-    def _sent(self) -> None:
-        self.last_down = time.monotonic()
 
     @staticmethod
     def _head(sock: socket.socket) -> tuple[bytes, bytes]:
@@ -125,16 +138,46 @@ class SubprotocolFront:
         return parts
 
 
-def _pump(src: socket.socket, dst: socket.socket,
-          on_data: Callable[[], None] = lambda: None) -> None:
-    """Copy until either side closes, then close the other way too."""
+class _Link:
+    """One viewer's connection: its relay thread, its socket to the server, and how much
+    of the server's output it has passed on."""
+
+    def __init__(self) -> None:
+        self.thread = threading.Thread()
+        self.server: socket.socket | None = None
+        self.down = 0  # bytes relayed to the viewer
+        self.passing = False  # bytes read from the server and not yet all sent on
+
+    def holding(self) -> bool:
+        """Bytes the server has sent that the viewer does not have yet."""
+        if self.passing:
+            return True
+        server = self.server
+        if server is None:
+            return False
+        try:
+            unread = fcntl.ioctl(server.fileno(), termios.FIONREAD, b"\0\0\0\0")
+        except (OSError, ValueError):  # closed meanwhile: nothing more will come
+            return False
+        return bool(struct.unpack("i", unread)[0])
+
+
+def _pump(src: socket.socket, dst: socket.socket, link: _Link | None = None) -> None:
+    """Copy until either side closes, then close the other way too; `link` counts the
+    server's output to the viewer."""
     try:
         while data := src.recv(65536):
+            if link is not None:
+                link.passing = True
             dst.sendall(data)
-            on_data()
+            if link is not None:
+                link.down += len(data)
+                link.passing = False
     except OSError:
         pass
     finally:
+        if link is not None:
+            link.passing = False
         for s in (dst, src):
             try:
                 s.shutdown(socket.SHUT_RDWR)

@@ -36,7 +36,7 @@ from huygens_ros.ros import cdr, parameters, qos, topics
 
 TIME_EVERY = 0.05  # s (wall) between time broadcasts to the viewers
 CLOSE_DRAIN = 5.0  # s: at most, for the viewers' connections to take the last messages
-QUIET = 0.2  # s without a byte to a viewer: the server has sent what it held
+QUIET = 0.2  # s of looks finding nothing going to a viewer: the server has sent all it held
 # Messages the server holds for a viewer before it drops the oldest: a batch is every
 # message of a poll's interval, longer when the host is held up, and none may be lost to
 # a burst (the SDK's own default is a thousand or so).

@@ -5,6 +5,9 @@ the host's readers are its own again.  Real rclpy, a real SDK server, a real cli
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
 import time
 from collections.abc import Callable, Iterator
 from types import SimpleNamespace
@@ -159,3 +162,77 @@ def test_what_the_host_sent_before_closing_reaches_the_viewer_burst_and_all(
         while viewer.counts.get(VALUE, 0) < sent and time.monotonic() < deadline:
             time.sleep(0.01)
         assert viewer.counts.get(VALUE, 0) == sent
+
+
+def test_a_stall_of_the_whole_process_while_closing_is_not_taken_for_quiet(
+        host: Any) -> None:
+    """The process frozen (as a throttled container or a long collection freezes it) while
+    the server still holds a batch: when it goes on, the first look finds what the server
+    had sent meanwhile, so closing waits for the rest."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    from huygens_ros.nodes.common import RawTaps
+    from huygens_ros.nodes.live import LiveBridge
+
+    pub = host.create_publisher(String, SAID, qos.data_qos())
+    taps = RawTaps(host)
+    bridge = LiveBridge(host, address="127.0.0.1", port=0)
+    bridge.host(taps, {SAID: pub})
+    pid = os.getpid()
+    with Viewer(f"ws://127.0.0.1:{bridge.port}", wanted=lambda t: t == SAID) as viewer:
+        try:
+            until("the viewer to watch", lambda: bridge.wants(SAID), bridge.poll)
+            sent = 5000
+            for k in range(sent):
+                bridge.offer(SAID, serialize_message(String(data=f"{k:04096}")))
+            bridge.send()
+            freezer = subprocess.Popen(  # the stall injected: 0.5 s, resumed whatever happens
+                ["sh", "-c", f"trap 'kill -CONT {pid}' EXIT; kill -STOP {pid}; sleep 0.5"])
+        finally:
+            bridge.close()
+            taps.destroy()
+        assert freezer.wait(timeout=30) == 0
+        deadline = time.monotonic() + 30
+        while viewer.counts.get(SAID, 0) < sent and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert viewer.counts.get(SAID, 0) == sent
+
+
+def test_a_viewer_that_stops_reading_a_while_still_gets_all_sent_before_closing(
+        host: Any) -> None:
+    """A viewer busy elsewhere (a browser tab drawing) reads nothing for a second while
+    the host closes: the front is held up passing on the server's bytes, which is not
+    quiet, so closing waits for it (within CLOSE_DRAIN)."""
+    import signal
+    import sys
+    import threading
+
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    from huygens_ros.nodes.common import RawTaps
+    from huygens_ros.nodes.live import LiveBridge
+
+    pub = host.create_publisher(String, SAID, qos.data_qos())
+    taps = RawTaps(host)
+    bridge = LiveBridge(host, address="127.0.0.1", port=0)
+    bridge.host(taps, {SAID: pub})
+    viewer = subprocess.Popen(
+        [sys.executable, "-m", "huygens_ros.live.viewer", f"ws://127.0.0.1:{bridge.port}",
+         "--topics", SAID], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        until("the viewer to watch", lambda: bridge.wants(SAID), bridge.poll)
+        viewer.send_signal(signal.SIGSTOP)
+        resume = threading.Timer(1.0, viewer.send_signal, args=(signal.SIGCONT,))
+        sent = 5000  # 20 MB: more than the sockets between them hold
+        for k in range(sent):
+            bridge.offer(SAID, serialize_message(String(data=f"{k:04096}")))
+        resume.start()
+    finally:
+        bridge.close()
+        taps.destroy()
+    resume.join()
+    out, _ = viewer.communicate(input="", timeout=30)
+    assert viewer.returncode == 0
+    assert json.loads(out)["counts"] == {SAID: sent}
