@@ -8,8 +8,11 @@ motion and /clock ticks period by period, each waiting for the others' impacts o
 period before (what lockstep needs at least) and for the analyzer's ack (flow control);
 the photogate answers each motion message with its crossings and its statuses; the
 analyzer takes everything from rcl as the real one does, writes it into a bag if the run
-recorded, and acks as often as the run did.  The real graph's rate against this one's is
-what its logic costs (`huygens-rig bench graph`).
+recorded, and acks as often as the run did.  It starts as the graph does: a volatile
+reader drops what a writer sent before it matched that writer, so every process says it
+has matched its writers (a status) and the clocks begin at the analyzer's first ack.
+The real graph's rate against this one's is what its logic costs (`huygens-rig bench
+graph`).
 """
 
 from __future__ import annotations
@@ -106,6 +109,26 @@ def _wait(executor, cond: Callable[[], bool], timeout: float, what: str) -> None
             raise RuntimeError(f"floor: {what} never came")
 
 
+def _announce(executor, send: Callable[[], None], heard: Callable[[], bool],  # noqa: ANN001
+              what: str) -> None:
+    """Say `send` until `heard`: a reader not yet matched drops it, so it is said again
+    (every 0.1 s, as the graph repeats its statuses)."""
+    deadline = time.monotonic() + 60
+    while not heard():
+        send()
+        again = time.monotonic() + 0.1
+        while not heard() and time.monotonic() < again:
+            executor.spin_once(timeout_sec=0.01)
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"floor: {what} never came")
+
+
+def _matched(reader: tuple[Any, int]) -> bool:
+    """A subscription has matched the writers it must hear (not merely seen them)."""
+    sub, writers = reader
+    return int(sub.get_publisher_count()) >= writers
+
+
 def _motion_msg(p: Pattern, k: int):  # noqa: ANN202
     from std_msgs.msg import Float64MultiArray
 
@@ -141,6 +164,7 @@ def host(p: Pattern, index: int) -> None:
     heard = [0] * p.clocks
     acked = [-1]
     remote = [k for k in range(p.clocks) if k not in mine]
+    readers: list[tuple[Any, int]] = []  # (subscription, writers it must match)
     if remote:
         def on_impact(raw: bytes) -> None:
             from huygens_ros.ros import cdr
@@ -148,10 +172,12 @@ def host(p: Pattern, index: int) -> None:
             name, _ = cdr.parse_header(raw)
             heard[names.index(name)] += 1
 
-        node.create_subscription(Header, topics.IMPACTS, on_impact, data, raw=True)
+        readers.append((node.create_subscription(Header, topics.IMPACTS, on_impact, data,
+                                                 raw=True), p.clocks))
         for k in remote:
-            node.create_subscription(Int64MultiArray, topics.lockstep(names[k]),
-                                     lambda raw: None, status, raw=True)
+            readers.append((node.create_subscription(
+                Int64MultiArray, topics.lockstep(names[k]), lambda raw: None, status,
+                raw=True), 1))
     node.create_subscription(Int64, topics.ACK, lambda m: acked.__setitem__(0, m.data),
                              qos.latched_qos())
     ex = make_executor()
@@ -159,9 +185,15 @@ def host(p: Pattern, index: int) -> None:
     others = len(p.hosts) - 1
     _wait(ex, lambda: all(x.get_subscription_count() >= others + 1 for x in impact.values())
           and all(x.get_subscription_count() >= others + 2 for x in stat.values())
-          and all(x.get_subscription_count() >= 2 for x in motion.values()), 60, "readers")
+          and all(x.get_subscription_count() >= 2 for x in motion.values())
+          and all(_matched(r) for r in readers), 60, "readers")
     msgs = {k: Header(frame_id=names[k]) for k in mine}
     st, mo = {k: _status_msg(p, k) for k in mine}, {k: _motion_msg(p, k) for k in mine}
+    def ready() -> None:
+        for k in mine:
+            stat[k].publish(st[k])
+
+    _announce(ex, ready, lambda: acked[0] >= 0, "the analyzer's first ack")
     spread_s = {k: Spread(p.count(topics.lockstep(names[k])), p.periods) for k in mine}
     spread_m = {k: Spread(p.count(topics.motion(names[k])), p.periods) for k in mine}
     spread_c = Spread(p.count(topics.CLOCK), p.periods)
@@ -239,12 +271,18 @@ def photogate(p: Pattern) -> None:
                 pub_status.publish(gate)
         return cb
 
+    readers = []
     for k, n in enumerate(names):
-        node.create_subscription(Float64MultiArray, topics.motion(n), on_motion(k), data)
+        readers.append((node.create_subscription(
+            Float64MultiArray, topics.motion(n), on_motion(k), data), 1))
         node.create_subscription(Int64MultiArray, topics.lockstep(n), lambda raw: None,
                                  status, raw=True)
     ex = make_executor()
     ex.add_node(node)
+    _wait(ex, lambda: all(_matched(r) for r in readers), 60, "the motion writers")
+    # The clocks move only once the analyzer has heard this: the first motion says so.
+    _announce(ex, lambda: pub_status.publish(gate), lambda: got[0] > 0 or total == 0,
+              "the first motion")
     while got[0] < total:
         ex.spin_once(timeout_sec=0.05)
     pub_status.publish(gate)
@@ -305,7 +343,15 @@ def analyzer(p: Pattern) -> None:
     from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64
 
-    acked = -p.lead_periods
+    writers = {topics.IMPACTS: p.clocks, topics.CROSSINGS: 1, topics.CLOCK: 1,
+               topics.PHOTOGATE_STATUS: 1} | {topics.lockstep(n): 1 for n in names} \
+        | {topics.motion(n): 1 for n in names}
+    ready = [topics.PHOTOGATE_STATUS, *(topics.lockstep(n) for n in names)]
+    _wait(ex, lambda: taps.take() >= 0 and all(
+        _matched((taps.by_topic[t], c)) for t, c in writers.items())
+        and all(counts.get(t, 0) > 0 for t in ready), 60, "every process's ready")
+    ack.publish(Int64(data=0))  # go
+    acked = 0
     seen_periods = 0
     idle_since = time.monotonic()
     while any(counts.get(t, 0) < c for t, c in want.items()):
