@@ -134,6 +134,33 @@ def test_a_late_word_on_a_closed_channel_leaves_its_successor_watched(host: Any)
         taps.destroy()
 
 
+def _bridge_publishing(host: Any, msg_type: type, topic: str) -> tuple[Any, Any]:
+    """A bridge in `host`, which publishes `topic` and reads nothing: (bridge, its taps)."""
+    from huygens_ros.nodes.common import RawTaps
+    from huygens_ros.nodes.live import LiveBridge
+
+    pub = host.create_publisher(msg_type, topic, qos.data_qos())
+    taps = RawTaps(host)
+    bridge = LiveBridge(host, address="127.0.0.1", port=0)
+    bridge.host(taps, {topic: pub})
+    return bridge, taps
+
+
+def _pages(n: int) -> list[bytes]:
+    """`n` messages of 4 KB each, numbered."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    return [serialize_message(String(data=f"{k:04096}")) for k in range(n)]
+
+
+def _all_reach(viewer: Viewer, topic: str, sent: int) -> None:
+    deadline = time.monotonic() + 30
+    while viewer.counts.get(topic, 0) < sent and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert viewer.counts.get(topic, 0) == sent
+
+
 def test_what_the_host_sent_before_closing_reaches_the_viewer_burst_and_all(
         host: Any) -> None:
     """The run's last messages (its summary) are handed over as the host ends: closing
@@ -142,13 +169,7 @@ def test_what_the_host_sent_before_closing_reaches_the_viewer_burst_and_all(
     from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64
 
-    from huygens_ros.nodes.common import RawTaps
-    from huygens_ros.nodes.live import LiveBridge
-
-    pub = host.create_publisher(Float64, VALUE, qos.data_qos())
-    taps = RawTaps(host)
-    bridge = LiveBridge(host, address="127.0.0.1", port=0)
-    bridge.host(taps, {VALUE: pub})
+    bridge, taps = _bridge_publishing(host, Float64, VALUE)
     with Viewer(f"ws://127.0.0.1:{bridge.port}", wanted=lambda t: t == VALUE) as viewer:
         try:
             until("the viewer to watch", lambda: bridge.wants(VALUE), bridge.poll)
@@ -158,10 +179,7 @@ def test_what_the_host_sent_before_closing_reaches_the_viewer_burst_and_all(
         finally:
             bridge.close()
             taps.destroy()
-        deadline = time.monotonic() + 30
-        while viewer.counts.get(VALUE, 0) < sent and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert viewer.counts.get(VALUE, 0) == sent
+        _all_reach(viewer, VALUE, sent)
 
 
 def test_a_stall_of_the_whole_process_while_closing_is_not_taken_for_quiet(
@@ -169,23 +187,16 @@ def test_a_stall_of_the_whole_process_while_closing_is_not_taken_for_quiet(
     """The process frozen (as a throttled container or a long collection freezes it) while
     the server still holds a batch: when it goes on, the first look finds what the server
     had sent meanwhile, so closing waits for the rest."""
-    from rclpy.serialization import serialize_message
     from std_msgs.msg import String
 
-    from huygens_ros.nodes.common import RawTaps
-    from huygens_ros.nodes.live import LiveBridge
-
-    pub = host.create_publisher(String, SAID, qos.data_qos())
-    taps = RawTaps(host)
-    bridge = LiveBridge(host, address="127.0.0.1", port=0)
-    bridge.host(taps, {SAID: pub})
+    bridge, taps = _bridge_publishing(host, String, SAID)
     pid = os.getpid()
     with Viewer(f"ws://127.0.0.1:{bridge.port}", wanted=lambda t: t == SAID) as viewer:
         try:
             until("the viewer to watch", lambda: bridge.wants(SAID), bridge.poll)
-            sent = 5000
-            for k in range(sent):
-                bridge.offer(SAID, serialize_message(String(data=f"{k:04096}")))
+            pages = _pages(5000)
+            for raw in pages:
+                bridge.offer(SAID, raw)
             bridge.send()
             freezer = subprocess.Popen(  # the stall injected: 0.5 s, resumed whatever happens
                 ["sh", "-c", f"trap 'kill -CONT {pid}' EXIT; kill -STOP {pid}; sleep 0.5"])
@@ -193,10 +204,7 @@ def test_a_stall_of_the_whole_process_while_closing_is_not_taken_for_quiet(
             bridge.close()
             taps.destroy()
         assert freezer.wait(timeout=30) == 0
-        deadline = time.monotonic() + 30
-        while viewer.counts.get(SAID, 0) < sent and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert viewer.counts.get(SAID, 0) == sent
+        _all_reach(viewer, SAID, len(pages))
 
 
 def test_a_viewer_that_stops_reading_a_while_still_gets_all_sent_before_closing(
@@ -208,31 +216,26 @@ def test_a_viewer_that_stops_reading_a_while_still_gets_all_sent_before_closing(
     import sys
     import threading
 
-    from rclpy.serialization import serialize_message
     from std_msgs.msg import String
 
-    from huygens_ros.nodes.common import RawTaps
-    from huygens_ros.nodes.live import LiveBridge
-
-    pub = host.create_publisher(String, SAID, qos.data_qos())
-    taps = RawTaps(host)
-    bridge = LiveBridge(host, address="127.0.0.1", port=0)
-    bridge.host(taps, {SAID: pub})
+    bridge, taps = _bridge_publishing(host, String, SAID)
     viewer = subprocess.Popen(
         [sys.executable, "-m", "huygens_ros.live.viewer", f"ws://127.0.0.1:{bridge.port}",
          "--topics", SAID], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    resume = threading.Timer(1.0, viewer.send_signal, args=(signal.SIGCONT,))
     try:
         until("the viewer to watch", lambda: bridge.wants(SAID), bridge.poll)
         viewer.send_signal(signal.SIGSTOP)
-        resume = threading.Timer(1.0, viewer.send_signal, args=(signal.SIGCONT,))
-        sent = 5000  # 20 MB: more than the sockets between them hold
-        for k in range(sent):
-            bridge.offer(SAID, serialize_message(String(data=f"{k:04096}")))
+        pages = _pages(5000)  # 20 MB: more than the sockets between them hold
+        for raw in pages:
+            bridge.offer(SAID, raw)
         resume.start()
     finally:
         bridge.close()
         taps.destroy()
+        if not resume.is_alive() and not resume.finished.is_set():
+            viewer.kill()  # never resumed: it would stay stopped
     resume.join()
     out, _ = viewer.communicate(input="", timeout=30)
     assert viewer.returncode == 0
-    assert json.loads(out)["counts"] == {SAID: sent}
+    assert json.loads(out)["counts"] == {SAID: len(pages)}
