@@ -1,9 +1,11 @@
 """`huygens-rig bench core|graph|live`: how fast, measured, never asserted in a test.
 
 graph: the full rig (2 clocks, photogate, analyzer) for N periods, timed from the clocks'
-start to the analyzer's summary, beside the floor: the bare round trip of two rclpy
-processes (each simulated period needs at least one round trip between the clocks);
-then the recorded bag played back into the analyzer as fast as possible.
+start to the analyzer's summary, beside two floors: the bare round trip of two rclpy
+processes (each simulated period needs at least one round trip between the clocks), and
+the floor of the recorded run's own messages (the same processes sending them with no
+logic, `bench_floor`); then the recorded bag played back into the analyzer as fast as
+possible.
 """
 
 from __future__ import annotations
@@ -101,13 +103,18 @@ def make_executor_for(ctx: Context) -> Executor:
     return EventsExecutor(context=ctx)
 
 
-def graph(periods: int, *, record: bool, config: str | None) -> dict[str, float]:
-    """Run the rig; time from 'running' to the summary, from the nodes' own log stamps."""
+def graph(periods: int, *, record: bool, config: str | None,
+          per_process: int | None = None) -> dict[str, float]:
+    """Run the rig; time from 'running' to the summary, from the nodes' own log stamps.
+    Recorded, the floor of its messages is measured too (`floor_seconds`, nan if the floor
+    did not finish)."""
     with tempfile.TemporaryDirectory(prefix="huygens-bench-") as tmp:
         cmd = [str(Path(sys.executable).parent / "huygens-rig"), "run", "--periods", str(periods),
                "--summary", f"{tmp}/s.json"]
         if config:
             cmd += ["--config", config]
+        if per_process:
+            cmd += ["--per-process", str(per_process)]
         if record:
             cmd += ["--record", f"{tmp}/bag"]
         t0 = time.monotonic()
@@ -126,7 +133,22 @@ def graph(periods: int, *, record: bool, config: str | None) -> dict[str, float]
                   "messages": sum(summary.get("messages", {}).values())}
         if record:
             result.update(playback(Path(tmp), summary))
+            result["floor_seconds"] = _message_floor(Path(tmp), per_process)
     return result
+
+
+def _message_floor(tmp: Path, per_process: int | None) -> float:
+    from huygens_ros.bag.reader import open_bag
+    from huygens_ros.cli.rig import ALL_IN_ONE_FROM
+    from huygens_ros.studies.bench_graph import floor_seconds
+
+    clocks = int(open_bag(tmp / "bag").metadata["clocks"])
+    k = per_process or (1 if clocks < ALL_IN_ONE_FROM else clocks)  # the launcher's auto
+    try:
+        return floor_seconds(tmp / "bag", tmp, per_process=k)
+    except RuntimeError as e:
+        print(f"message floor not measured: {e}", flush=True)
+        return float("nan")
 
 
 def playback(tmp: Path, live: dict[str, Any]) -> dict[str, float]:
@@ -174,7 +196,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--clocks", type=cli_args.integer(2, 32), nargs="+", default=None,
                     help="many clocks: each N in step and spread, beside its message floor")
     ap.add_argument("--per-process", type=cli_args.integer(1, 32), default=None,
-                    help="with --clocks: clocks per process (default: all in one)")
+                    help="clocks per process (default: with --clocks all in one, else the "
+                    "launcher's auto)")
     ap.add_argument("--wall", choices=["in-step", "spread", "both"], default="both")
     args = ap.parse_args(argv)
     if args.what == "_pong":
@@ -197,12 +220,16 @@ def main(argv: list[str] | None = None) -> int:
     floor = 1.0 / rt
     print(f"floor: round trip between two rclpy processes {rt * 1e6:.0f} us "
           f"-> at most {floor:.0f} periods/s")
-    plain = graph(args.periods, record=False, config=args.config)
-    rec = graph(args.periods, record=True, config=args.config)
+    plain = graph(args.periods, record=False, config=args.config, per_process=args.per_process)
+    rec = graph(args.periods, record=True, config=args.config, per_process=args.per_process)
     for name, r in (("graph", plain), ("graph+record", rec)):
         print(f"{name}: {r['periods']} periods in {r['seconds']:.2f} s "
               f"({r['periods_per_s']:.0f} periods/s, {r['periods_per_s'] / floor:.2f} of the "
-              f"floor; 250,000 periods would take {250000 / r['periods_per_s']:.0f} s)")
+              f"round trip's; 250,000 periods would take {250000 / r['periods_per_s']:.0f} s)")
+    message_floor = rec["periods"] / rec["floor_seconds"]
+    print(f"message floor: the same processes sending the recorded run's messages, no logic: "
+          f"{message_floor:.0f} periods/s; graph+record is "
+          f"{rec['periods_per_s'] / message_floor:.2f} of it")
     print(f"recording costs {100 * (1 - rec['periods_per_s'] / plain['periods_per_s']):.1f}% "
           f"of the graph's rate; bag {rec['bag_bytes'] / rec['periods']:.0f} bytes per period")
     rate = rec["periods"] / rec["play_seconds"]
