@@ -189,6 +189,7 @@ def host(p: Pattern, index: int) -> None:
           and all(_matched(r) for r in readers), 60, "readers")
     msgs = {k: Header(frame_id=names[k]) for k in mine}
     st, mo = {k: _status_msg(p, k) for k in mine}, {k: _motion_msg(p, k) for k in mine}
+
     def ready() -> None:
         for k in mine:
             stat[k].publish(st[k])
@@ -347,9 +348,13 @@ def analyzer(p: Pattern) -> None:
                topics.PHOTOGATE_STATUS: 1} | {topics.lockstep(n): 1 for n in names} \
         | {topics.motion(n): 1 for n in names}
     ready = [topics.PHOTOGATE_STATUS, *(topics.lockstep(n) for n in names)]
-    _wait(ex, lambda: taps.take() >= 0 and all(
-        _matched((taps.by_topic[t], c)) for t, c in writers.items())
-        and all(counts.get(t, 0) > 0 for t in ready), 60, "every process's ready")
+
+    def everyone_ready() -> bool:
+        taps.take()  # the statuses that say so
+        return (all(_matched((taps.by_topic[t], c)) for t, c in writers.items())
+                and all(counts.get(t, 0) > 0 for t in ready))
+
+    _wait(ex, everyone_ready, 60, "every process's ready")
     ack.publish(Int64(data=0))  # go
     acked = 0
     seen_periods = 0
