@@ -13,7 +13,9 @@ through untouched.
 from __future__ import annotations
 
 import fcntl
+import math
 import re
+import select
 import socket
 import struct
 import termios
@@ -77,13 +79,14 @@ class SubprotocolFront:
         self.sock.close()
 
     def wait_quiet(self, quiet: float, *, within: float) -> None:
-        """Wait until what the server has sent has reached the viewers: `CALM_LOOKS` looks
-        over `quiet` s in a row find no new byte relayed and none waiting (or `within` s
-        have passed).  No viewer, no wait."""
-        deadline = time.monotonic() + within
+        """Wait until what the server has sent has been handed on to the viewers:
+        `CALM_LOOKS` looks over `quiet` s in a row find no new byte relayed and none
+        waiting.  `within` s of looks at most, counted in looks too, so that a stall longer
+        than that is still not an end.  No viewer, no wait."""
+        interval = quiet / CALM_LOOKS
         calm, seen = 0, -1
-        while any(link.thread.is_alive() for link in self._links):
-            if time.monotonic() >= deadline:
+        for _ in range(math.ceil(within / interval)):
+            if not any(link.thread.is_alive() for link in self._links):
                 return
             down = sum(link.down for link in self._links)
             held = any(link.holding() for link in self._links)
@@ -91,7 +94,7 @@ class SubprotocolFront:
             if calm >= CALM_LOOKS:
                 return
             seen = down
-            time.sleep(quiet / CALM_LOOKS)
+            time.sleep(interval)
 
     def _accept(self) -> None:
         while not self._closed.is_set():
@@ -147,33 +150,50 @@ class _Link:
         self.server: socket.socket | None = None
         self.down = 0  # bytes relayed to the viewer
         self.passing = False  # bytes read from the server and not yet all sent on
+        # Taken around a read and the flag it sets, so that no look falls between the
+        # bytes leaving the socket and `passing` saying so.
+        self.reading = threading.Lock()
+        self._poll: select.poll | None = None
 
     def holding(self) -> bool:
-        """Bytes the server has sent that the viewer does not have yet."""
-        if self.passing:
-            return True
-        server = self.server
-        if server is None:
-            return False
-        try:
-            unread = fcntl.ioctl(server.fileno(), termios.FIONREAD, b"\0\0\0\0")
-        except (OSError, ValueError):  # closed meanwhile: nothing more will come
-            return False
-        return bool(struct.unpack("i", unread)[0])
+        """Bytes the server has sent that the front has not handed on yet."""
+        with self.reading:
+            if self.passing:
+                return True
+            server = self.server
+            if server is None:
+                return False
+            try:
+                unread = fcntl.ioctl(server.fileno(), termios.FIONREAD, b"\0\0\0\0")
+            except (OSError, ValueError):  # closed meanwhile: nothing more will come
+                return False
+            return bool(struct.unpack("i", unread)[0])
+
+    def read(self, server: socket.socket) -> bytes:
+        """The server's next bytes, once there are some (b"" once it has closed)."""
+        if self._poll is None:
+            self._poll = select.poll()
+            self._poll.register(server, select.POLLIN)
+        self._poll.poll()
+        with self.reading:
+            data = server.recv(65536)
+            self.passing = bool(data)
+            return data
+
+    def sent(self, n: int) -> None:
+        self.down += n
+        self.passing = False
 
 
 def _pump(src: socket.socket, dst: socket.socket, link: _Link | None = None) -> None:
-    """Copy until either side closes, then close the other way too; `link` counts the
-    server's output to the viewer."""
+    """Copy until either side closes, then close the other way too; `link` (the server's
+    side) counts what is handed on to the viewer."""
     try:
-        while data := src.recv(65536):
-            if link is not None:
-                link.passing = True
+        while data := (link.read(src) if link is not None else src.recv(65536)):
             dst.sendall(data)
             if link is not None:
-                link.down += len(data)
-                link.passing = False
-    except OSError:
+                link.sent(len(data))
+    except (OSError, ValueError):  # ValueError: a socket closed meanwhile
         pass
     finally:
         if link is not None:

@@ -114,11 +114,13 @@ def _announce(executor, send: Callable[[], None], heard: Callable[[], bool],  # 
     """Say `send` until `heard`: a reader not yet matched drops it, so it is said again
     (every 0.1 s, as the graph repeats its statuses)."""
     deadline = time.monotonic() + 60
-    while not heard():
+    while True:  # said once at least, though `heard` may already hold
         send()
         again = time.monotonic() + 0.1
         while not heard() and time.monotonic() < again:
             executor.spin_once(timeout_sec=0.01)
+        if heard():
+            return
         if time.monotonic() > deadline:
             raise RuntimeError(f"floor: {what} never came")
 
@@ -402,7 +404,10 @@ def run_floor(p: Pattern, *, domain: int, env: dict[str, str]) -> float:
     outs = []
     try:
         for proc in procs:
-            out, _ = proc.communicate(timeout=900)
+            try:
+                out, _ = proc.communicate(timeout=900)
+            except subprocess.TimeoutExpired:
+                raise RuntimeError("a floor process ran for more than 900 s") from None
             if proc.returncode != 0:
                 short = [line for line in out.splitlines() if line.startswith("FLOOR short")]
                 raise RuntimeError(f"floor process failed ({proc.returncode}) "

@@ -10,10 +10,12 @@ import os
 import subprocess
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 import pytest
+from closing_host import SAID, bridge_publishing, pages
 
 from huygens_ros.live.subprotocol import SDK_NAME
 from huygens_ros.live.viewer import Viewer
@@ -23,7 +25,7 @@ from huygens_ros.ros.env import DomainLease, ros_defaults
 pytest.importorskip("foxglove")
 ros_defaults()  # loopback only, as every entry point
 
-SAID, VALUE, OTHER = "/host/said", "/host/value", "/other/count"
+VALUE, OTHER = "/host/value", "/other/count"
 
 
 def until(what: str, check: Callable[[], bool], poll: Callable[[], object],
@@ -134,24 +136,10 @@ def test_a_late_word_on_a_closed_channel_leaves_its_successor_watched(host: Any)
         taps.destroy()
 
 
-def _bridge_publishing(host: Any, msg_type: type, topic: str) -> tuple[Any, Any]:
-    """A bridge in `host`, which publishes `topic` and reads nothing: (bridge, its taps)."""
-    from huygens_ros.nodes.common import RawTaps
-    from huygens_ros.nodes.live import LiveBridge
-
-    pub = host.create_publisher(msg_type, topic, qos.data_qos())
-    taps = RawTaps(host)
-    bridge = LiveBridge(host, address="127.0.0.1", port=0)
-    bridge.host(taps, {topic: pub})
-    return bridge, taps
-
-
-def _pages(n: int) -> list[bytes]:
-    """`n` messages of 4 KB each, numbered."""
-    from rclpy.serialization import serialize_message
-    from std_msgs.msg import String
-
-    return [serialize_message(String(data=f"{k:04096}")) for k in range(n)]
+def _stopped(pid: int) -> bool:
+    """The process is stopped (by a signal), as /proc says."""
+    stat = Path(f"/proc/{pid}/stat").read_text()
+    return stat.rpartition(")")[2].split()[0] == "T"
 
 
 def _all_reach(viewer: Viewer, topic: str, sent: int) -> None:
@@ -169,7 +157,7 @@ def test_what_the_host_sent_before_closing_reaches_the_viewer_burst_and_all(
     from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64
 
-    bridge, taps = _bridge_publishing(host, Float64, VALUE)
+    bridge, taps = bridge_publishing(host, Float64, VALUE)
     with Viewer(f"ws://127.0.0.1:{bridge.port}", wanted=lambda t: t == VALUE) as viewer:
         try:
             until("the viewer to watch", lambda: bridge.wants(VALUE), bridge.poll)
@@ -182,29 +170,36 @@ def test_what_the_host_sent_before_closing_reaches_the_viewer_burst_and_all(
         _all_reach(viewer, VALUE, sent)
 
 
-def test_a_stall_of_the_whole_process_while_closing_is_not_taken_for_quiet(
-        host: Any) -> None:
-    """The process frozen (as a throttled container or a long collection freezes it) while
-    the server still holds a batch: when it goes on, the first look finds what the server
-    had sent meanwhile, so closing waits for the rest."""
-    from std_msgs.msg import String
+def test_a_stall_of_the_whole_process_while_closing_is_not_taken_for_quiet() -> None:
+    """The host's process frozen (as a throttled container freezes it) while its server
+    still holds a batch: when it goes on, the first look finds what the server had sent
+    meanwhile, so closing waits for the rest."""
+    import signal
+    import sys
+    import threading
 
-    bridge, taps = _bridge_publishing(host, String, SAID)
-    pid = os.getpid()
-    with Viewer(f"ws://127.0.0.1:{bridge.port}", wanted=lambda t: t == SAID) as viewer:
+    sent = 5000  # 20 MB: a while in the server's queue
+    with DomainLease() as lease:
+        child = subprocess.Popen(
+            [sys.executable, str(Path(__file__).with_name("closing_host.py")), str(sent)],
+            stdout=subprocess.PIPE, text=True,
+            env={**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id)})
+        resume = threading.Timer(0.5, child.send_signal, args=(signal.SIGCONT,))
         try:
-            until("the viewer to watch", lambda: bridge.wants(SAID), bridge.poll)
-            pages = _pages(5000)
-            for raw in pages:
-                bridge.offer(SAID, raw)
-            bridge.send()
-            freezer = subprocess.Popen(  # the stall injected: 0.5 s, resumed whatever happens
-                ["sh", "-c", f"trap 'kill -CONT {pid}' EXIT; kill -STOP {pid}; sleep 0.5"])
+            port = child.stdout.readline().strip() if child.stdout else ""
+            assert port.isdigit(), f"the host printed {port!r}, not its port"
+            with Viewer(f"ws://127.0.0.1:{port}", wanted=lambda t: t == SAID) as viewer:
+                assert child.stdout is not None and child.stdout.readline() == "handed\n"
+                until("the host to stop itself", lambda: _stopped(child.pid), lambda: None)
+                resume.start()  # the stall: 0.5 s
+                assert child.wait(timeout=60) == 0
+                _all_reach(viewer, SAID, sent)
         finally:
-            bridge.close()
-            taps.destroy()
-        assert freezer.wait(timeout=30) == 0
-        _all_reach(viewer, SAID, len(pages))
+            resume.cancel()
+            child.send_signal(signal.SIGCONT)
+            if child.poll() is None:
+                child.kill()
+            child.wait()
 
 
 def test_a_viewer_that_stops_reading_a_while_still_gets_all_sent_before_closing(
@@ -218,24 +213,29 @@ def test_a_viewer_that_stops_reading_a_while_still_gets_all_sent_before_closing(
 
     from std_msgs.msg import String
 
-    bridge, taps = _bridge_publishing(host, String, SAID)
+    bridge, taps = bridge_publishing(host, String, SAID)
     viewer = subprocess.Popen(
         [sys.executable, "-m", "huygens_ros.live.viewer", f"ws://127.0.0.1:{bridge.port}",
          "--topics", SAID], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     resume = threading.Timer(1.0, viewer.send_signal, args=(signal.SIGCONT,))
+    sent = pages(5000)  # 20 MB: more than the sockets between them hold
     try:
-        until("the viewer to watch", lambda: bridge.wants(SAID), bridge.poll)
-        viewer.send_signal(signal.SIGSTOP)
-        pages = _pages(5000)  # 20 MB: more than the sockets between them hold
-        for raw in pages:
-            bridge.offer(SAID, raw)
-        resume.start()
+        try:
+            until("the viewer to watch", lambda: bridge.wants(SAID), bridge.poll)
+            viewer.send_signal(signal.SIGSTOP)
+            resume.start()
+            for raw in sent:
+                bridge.offer(SAID, raw)
+        finally:
+            bridge.close()
+            taps.destroy()
+        resume.join()
+        out, _ = viewer.communicate(input="", timeout=30)
+        assert viewer.returncode == 0
+        assert json.loads(out)["counts"] == {SAID: len(sent)}
     finally:
-        bridge.close()
-        taps.destroy()
-        if not resume.is_alive() and not resume.finished.is_set():
-            viewer.kill()  # never resumed: it would stay stopped
-    resume.join()
-    out, _ = viewer.communicate(input="", timeout=30)
-    assert viewer.returncode == 0
-    assert json.loads(out)["counts"] == {SAID: len(pages)}
+        resume.cancel()
+        if viewer.poll() is None:  # never resumed, or stuck: it must not stay behind
+            viewer.send_signal(signal.SIGCONT)
+            viewer.kill()
+            viewer.wait()
