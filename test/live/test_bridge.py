@@ -142,6 +142,29 @@ def _stopped(pid: int) -> bool:
     return stat.rpartition(")")[2].split()[0] == "T"
 
 
+def _lines(proc: subprocess.Popen[str]) -> Callable[[], str]:
+    """What `proc` prints, line by line, each waited for 60 s at most ("" once it ends)."""
+    import queue
+    import threading
+
+    got: queue.SimpleQueue[str] = queue.SimpleQueue()
+
+    def read() -> None:
+        for line in proc.stdout or ():
+            got.put(line)
+        got.put("")
+
+    threading.Thread(target=read, daemon=True).start()
+
+    def next_line() -> str:
+        try:
+            return got.get(timeout=60)
+        except queue.Empty:
+            raise AssertionError("timed out after 60 s waiting for a line") from None
+
+    return next_line
+
+
 def _all_reach(viewer: Viewer, topic: str, sent: int) -> None:
     deadline = time.monotonic() + 30
     while viewer.counts.get(topic, 0) < sent and time.monotonic() < deadline:
@@ -185,11 +208,12 @@ def test_a_stall_of_the_whole_process_while_closing_is_not_taken_for_quiet() -> 
             stdout=subprocess.PIPE, text=True,
             env={**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id)})
         resume = threading.Timer(0.5, child.send_signal, args=(signal.SIGCONT,))
+        said = _lines(child)
         try:
-            port = child.stdout.readline().strip() if child.stdout else ""
+            port = said().strip()
             assert port.isdigit(), f"the host printed {port!r}, not its port"
             with Viewer(f"ws://127.0.0.1:{port}", wanted=lambda t: t == SAID) as viewer:
-                assert child.stdout is not None and child.stdout.readline() == "handed\n"
+                assert said() == "handed\n"
                 until("the host to stop itself", lambda: _stopped(child.pid), lambda: None)
                 resume.start()  # the stall: 0.5 s
                 assert child.wait(timeout=60) == 0
