@@ -72,9 +72,14 @@ def per_process(args: argparse.Namespace) -> int:
     hosts (--nodes: each host knows only its own), else every clock in one."""
     if args.per_process:
         return int(args.per_process)
-    if args.nodes is not None or args.clocks < ALL_IN_ONE_FROM:
+    if args.nodes is not None:
         return 1
-    return int(args.clocks)
+    return auto_per_process(int(args.clocks))
+
+
+def auto_per_process(clocks: int) -> int:
+    """`auto` on one host: the pair one clock per process, a larger wall all in one."""
+    return 1 if clocks < ALL_IN_ONE_FROM else clocks
 
 
 _rate = cli_args.number(0.0, " (0 = as fast as possible)")

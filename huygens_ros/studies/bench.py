@@ -139,11 +139,10 @@ def graph(periods: int, *, record: bool, config: str | None,
 
 def _message_floor(tmp: Path, per_process: int | None) -> float:
     from huygens_ros.bag.reader import open_bag
-    from huygens_ros.cli.rig import ALL_IN_ONE_FROM
+    from huygens_ros.cli.rig import auto_per_process
     from huygens_ros.studies.bench_graph import floor_seconds
 
-    clocks = int(open_bag(tmp / "bag").metadata["clocks"])
-    k = per_process or (1 if clocks < ALL_IN_ONE_FROM else clocks)  # the launcher's auto
+    k = per_process or auto_per_process(int(open_bag(tmp / "bag").metadata["clocks"]))
     try:
         return floor_seconds(tmp / "bag", tmp, per_process=k)
     except RuntimeError as e:
