@@ -375,7 +375,8 @@ def _journaled(
         finally:
             runner.close()
     except KeyboardInterrupt:
-        sys.stderr.write(f"\nlockmap: interrupted: {len(done)} of {len(tasks)} cells kept "
+        kept = journal.kept(cells=len(tasks))
+        sys.stderr.write(f"\nlockmap: interrupted: {kept} of {len(tasks)} cells kept "
                          f"in {path}; the same command resumes\n")
         raise
     finally:

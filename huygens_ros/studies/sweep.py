@@ -288,6 +288,17 @@ class Journal:
             self._fh.close()
             self._fh = None
 
+    def kept(self, *, cells: int) -> int:
+        """The cells the file holds now, as a resume will count them.
+
+        An interrupt can fall between a row reaching the file and the caller hearing of it,
+        so after one the file, closed first, is the only true count.
+        """
+        self.close()
+        if not os.path.exists(self.path):
+            return 0
+        return len(_read_journal(self.path, self.header, cells=cells))
+
 
 def _read_journal(path: str, header: dict[str, object], *, cells: int) -> dict[int, Row]:
     try:
@@ -355,7 +366,8 @@ def run_sweep(
     """Run the cells not in `done` (plus `side` tasks, not journaled or counted, first).
 
     Each cell's row is journaled as it arrives; returns (rows in cell order, side results).
-    `done` is updated in place, so after an interrupt it holds every row that was kept.
+    `done` is updated in place. After an interrupt it may lack the last row journaled;
+    :meth:`Journal.kept` counts what the file holds.
     """
     done = {} if done is None else done
     todo = [k for k in range(len(cells)) if k not in done]

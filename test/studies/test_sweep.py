@@ -266,6 +266,29 @@ def test_an_interrupted_sweep_resumes(reference: bytes, tmp_path: Path, where: l
     assert not (tmp_path / lockmap.JOURNAL).exists()
 
 
+def test_an_interrupt_just_after_a_row_is_written_counts_that_row(
+        reference: bytes, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    # Ctrl-C lands between two bytecodes; here, right after the third row reaches the file.
+    record = sweep.Journal.record
+    written: list[int] = []
+
+    def record_then_ctrl_c(journal: sweep.Journal, index: int, row: sweep.Row) -> None:
+        record(journal, index, row)
+        written.append(index)
+        if len(written) == 3:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(sweep.Journal, "record", record_then_ctrl_c)
+    assert lockmap.main([*GRID, "--workers", "2", "--out", str(tmp_path)]) == 130
+    assert journal_cells(tmp_path) == 3
+    assert f"interrupted: 3 of {CELLS} cells kept" in capsys.readouterr().err
+    monkeypatch.undo()
+    assert lockmap.main([*GRID, "--workers", "2", "--out", str(tmp_path)]) == 0
+    assert f"resuming: 3 of {CELLS} cells" in capsys.readouterr().err
+    assert (tmp_path / "lockmap.csv").read_bytes() == reference
+
+
 def test_bench_runs_pool_and_cluster_and_compares(tmp_path: Path,
                                                   capsys: pytest.CaptureFixture[str]) -> None:
     assert lockmap.main(["--alpha", "2e-4", "1.2e-3", "3", "--eps", "0", "3e-3", "3",
