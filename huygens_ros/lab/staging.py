@@ -52,14 +52,39 @@ def staged(out: Path, *, error: type[HuygensError], suffix: str, create: bool = 
         check_out(out, error)
         if out.is_dir():
             out.rmdir()
-        os.rename(inner, out)
+        _COMMAND.renaming = True
+        try:
+            os.rename(inner, out)
+            _COMMAND.written.append(out)
+        finally:
+            _COMMAND.renaming = False
+        if _COMMAND.held:
+            _COMMAND.held = False
+            raise KeyboardInterrupt
     except OSError as exc:
         raise error(f"{out}: cannot write it: {exc.strerror or exc}") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+class _Command:
+    """The running command's outputs put in place so far, and an interrupt that came while
+    one was being renamed: held until the rename and its record are both done, so what the
+    command says it left is what is there."""
+
+    def __init__(self) -> None:
+        self.written: list[Path] = []
+        self.renaming = False
+        self.held = False
+
+
+_COMMAND = _Command()
+
+
 def _interrupt(signum: int, _frame: object) -> None:
+    if _COMMAND.renaming:
+        _COMMAND.held = True
+        return
     raise KeyboardInterrupt
 
 
@@ -67,8 +92,12 @@ def run_command(prog: str, work: Callable[[], T], *, interrupted: str,
                 usage: tuple[type[HuygensError], ...] = ()) -> tuple[int, T | None]:
     """Run a command's work: (0, its result), or (the exit code, None) after one line on
     stderr: 2 for a `usage` error, 1 for another HuygensError, 130 on Ctrl-C.  A kill asks
-    for the same clean exit as Ctrl-C, so a staged output is removed on either."""
-    old = signal.signal(signal.SIGTERM, _interrupt)
+    for the same clean exit as Ctrl-C, so a staged output is removed on either.
+    `interrupted` says what an interrupt leaves when no output was yet in place."""
+    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, _interrupt)}
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not when ignored
+        previous[signal.SIGINT] = signal.signal(signal.SIGINT, _interrupt)
+    _COMMAND.written.clear()
     try:
         return 0, work()
     except usage as exc:
@@ -78,7 +107,12 @@ def run_command(prog: str, work: Callable[[], T], *, interrupted: str,
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 1, None
     except KeyboardInterrupt:
-        print(f"{prog}: interrupted; {interrupted}", file=sys.stderr)
+        if _COMMAND.written:
+            left = ", ".join(str(p) for p in _COMMAND.written)
+            print(f"{prog}: interrupted after {left} was written whole", file=sys.stderr)
+        else:
+            print(f"{prog}: interrupted; {interrupted}", file=sys.stderr)
         return 130, None
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
