@@ -52,6 +52,7 @@ class Rig:
     proc: subprocess.Popen[str]
     lines: list[str] = field(default_factory=list)
     domain: int | None = None
+    pump: threading.Thread | None = None
 
     def _pump(self, stream: IO[str]) -> None:
         for line in iter(stream.readline, ""):
@@ -70,13 +71,19 @@ class Rig:
         return "\n".join(self.lines)
 
     def wait(self, timeout: float) -> int:
+        """The exit code, once the process has ended and its last lines are in `lines`."""
         try:
-            return self.proc.wait(timeout=timeout)
+            code = self.proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
             self.proc.send_signal(signal.SIGINT)
             self.proc.wait(timeout=30)
             raise AssertionError(
                 f"rig did not finish within {timeout} s:\n{self.text[-3000:]}") from None
+        if self.pump is not None:
+            # An exit can come before the reader has taken the last lines from the pipe;
+            # its end of file comes once every writer (the nodes too) has gone.
+            self.pump.join(timeout=10.0)
+        return code
 
     def children(self) -> dict[str, int]:
         """node name -> pid of the rig's node processes."""
@@ -110,7 +117,8 @@ def start_rig(*args: str) -> Rig:
     proc = subprocess.Popen([RIG, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, env=env(), stdin=subprocess.DEVNULL)
     rig = Rig(proc)
-    threading.Thread(target=rig._pump, args=(proc.stdout,), daemon=True).start()
+    rig.pump = threading.Thread(target=rig._pump, args=(proc.stdout,), daemon=True)
+    rig.pump.start()
     return rig
 
 
@@ -143,6 +151,15 @@ def write_config(path: Path, shared: dict[str, Any], **nodes: dict[str, Any]) ->
     doc.update({n: {"ros__parameters": v} for n, v in nodes.items()})
     path.write_text(yaml.safe_dump(doc))
     return path
+
+
+def xfail_if_shared_memory_stall(code: int | None, text: str, what: str) -> None:
+    """A run that a process stopped past Fast DDS's 1 s shared-memory health check left
+    standing still, ended by the analyzer's stall_timeout (exit 1, "run stalled"): the
+    known limit of README "Known limits" (the class of eProsima/Fast-DDS#6485), seen once
+    in 10-20 runs of such a test. Any other outcome goes on to the test's own asserts."""
+    if code == 1 and "run stalled" in text:
+        pytest.xfail(f"{what} (Fast DDS shared memory)")
 
 
 PAIR = {"mu": 2.54e-3, "h": 0.032, "alpha": 7e-4}

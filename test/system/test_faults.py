@@ -13,6 +13,7 @@ from pathlib import Path
 from conftest import BIN, Observer, StartRig, env, pair_config, wait_for, write_config
 
 from huygens_ros.bag.reader import open_bag
+from huygens_ros.ros.env import DomainLease
 
 
 def test_stopped_clock_lets_the_other_run_on(rigs: StartRig, tmp_path: Path) -> None:
@@ -89,14 +90,15 @@ def test_node_rejects_bad_parameter_on_its_own(tmp_path: Path) -> None:
     """`ros2 run huygens_ros clock` with a bad value: one line, non-zero, within seconds."""
     from huygens_ros.cli.processes import executable
 
-    e = env()
-    e["ROS_DOMAIN_ID"] = "0"
-    for args, name in ((["-p", "h:=-0.5"], "'h'"), (["-p", "stop_mode:=melt"], "'stop_mode'"),
-                       (["-p", "omega:=fast"], "omega")):
-        r = subprocess.run([*executable("clock"), "--ros-args", "-r", "__node:=clock_1", *args],
-                           capture_output=True, text=True, env=e, timeout=30)
-        assert r.returncode != 0, r.stderr
-        assert name in r.stderr and "Traceback" not in r.stderr, r.stderr
+    with DomainLease() as lease:
+        e = {**env(), "ROS_DOMAIN_ID": str(lease.domain_id)}
+        for args, name in ((["-p", "h:=-0.5"], "'h'"), (["-p", "stop_mode:=melt"],
+                                                        "'stop_mode'"),
+                           (["-p", "omega:=fast"], "omega")):
+            r = subprocess.run([*executable("clock"), "--ros-args", "-r", "__node:=clock_1",
+                                *args], capture_output=True, text=True, env=e, timeout=30)
+            assert r.returncode != 0, r.stderr
+            assert name in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
 def _gone(pid: int) -> Callable[[], bool]:

@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -133,17 +134,26 @@ def test_ctrl_c_while_the_launcher_imports_is_quiet(rigs: StartRig) -> None:
     assert "Traceback" not in rig.text and "failed" not in rig.text, rig.text[-3000:]
 
 
+def interpreters_started(rig: Rig) -> Callable[[], bool]:
+    """Each of the four nodes' interpreters handles SIGINT (its imports are under way)."""
+    return lambda: len(rig.children()) == 4 and all(
+        catches(pid, signal.SIGINT) for pid in rig.children().values())
+
+
 def test_ctrl_c_while_nodes_start_is_quiet(rigs: StartRig, tmp_path: Path) -> None:
     cfg = pair_config(tmp_path / "c.yaml", 1.5e-4)
-    rig = rigs("run", "--config", str(cfg), "--periods", "0")
-    # Each node's interpreter handles SIGINT (its imports, about a second, are under way).
-    wait_for(lambda: len(rig.children()) == 4 and all(
-        catches(pid, signal.SIGINT) for pid in rig.children().values()), 30,
-        "the nodes' interpreters to start")
-    assert not any("running" in ln for ln in rig.lines)  # no node is past its imports
-    rig.proc.send_signal(signal.SIGINT)
-    assert rig.wait(60) == 130, rig.text[-2000:]
-    assert "Traceback" not in rig.text and "failed" not in rig.text, rig.text[-3000:]
+    # The window (the nodes' imports) is 0.7-1.6 s here; a test descheduled past it caught
+    # no node starting, so it tries again: every Ctrl-C must be quiet, one must be early.
+    for _ in range(3):
+        rig = rigs("run", "--config", str(cfg), "--periods", "0")
+        wait_for(interpreters_started(rig), 30, "the nodes' interpreters to start")
+        early = not any("running" in ln for ln in rig.lines)  # no node past its imports
+        rig.proc.send_signal(signal.SIGINT)
+        assert rig.wait(60) == 130, rig.text[-2000:]
+        assert "Traceback" not in rig.text and "failed" not in rig.text, rig.text[-3000:]
+        if early:
+            return
+    pytest.fail("no Ctrl-C of three came before the nodes were past their imports")
 
 
 @pytest.mark.parametrize("option, value, name", [

@@ -18,7 +18,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from conftest import BIN, env, pair_config, wait_for, write_config
+from conftest import BIN, env, pair_config, wait_for, write_config, xfail_if_shared_memory_stall
 
 from huygens_ros.cli.processes import Node, Processes
 from huygens_ros.cli.rig import parser, plan
@@ -111,7 +111,8 @@ def test_a_config_that_differs_between_hosts_is_refused(tmp_path: Path) -> None:
     assert "clock_1 running" not in out["a"] and "clock_2 running" not in out["b"]
 
 
-def test_nodes_without_a_domain_id_are_refused(capsys: pytest.CaptureFixture[str]) -> None:
+def test_nodes_without_a_domain_id_are_refused(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
     from huygens_ros.cli import rig
 
     assert rig.main(["run", "--periods", "5", "--nodes", "clock_1"]) == 2
@@ -121,7 +122,7 @@ def test_nodes_without_a_domain_id_are_refused(capsys: pytest.CaptureFixture[str
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--nodes clock_3: not a node of this run" in err[0], err
     assert rig.main(["run", "--periods", "5", "--nodes", "clock_1", "--domain-id", "5",
-                     "--record", "/tmp/x"]) == 2
+                     "--record", str(tmp_path / "bag")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--record: the analyzer records" in err[0], err
 
@@ -175,7 +176,8 @@ def test_a_loss_only_a_clock_declared_still_fails_the_run(
     cfg = write_config(tmp_path / "c.yaml", {"mu": 2.54e-3, "h": 0.032, "alpha": 7e-4},
                        clock_1={"omega": 4.48799 + EPS, "loss_timeout": 1.0},
                        clock_2={"omega": 4.48799 - EPS, "initial_phase": 0.8 * 3.14159265},
-                       analyzer={"loss_timeout": 60.0}, photogate={"loss_timeout": 60.0})
+                       analyzer={"loss_timeout": 60.0, "stall_timeout": 20.0},
+                       photogate={"loss_timeout": 60.0})
     summary = tmp_path / "s.json"
     seen: list[str] = []
 
@@ -195,6 +197,8 @@ def test_a_loss_only_a_clock_declared_still_fails_the_run(
         finally:
             os.kill(nodes["clock_2"].proc.pid, signal.SIGCONT)
         wait_for(lambda: nodes["analyzer"].code is not None, 90, "the analyzer to end")
+    xfail_if_shared_memory_stall(nodes["analyzer"].code, so_far(),
+                                 "clock_1 stood still after its peer's return")
     assert nodes["analyzer"].code == 4
     out = json.loads(summary.read_text())
     assert out["exact"] is False and "clock_1 declared it lost" in out["reason"], out["reason"]

@@ -11,9 +11,20 @@ import subprocess
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
-from conftest import BIN, Observer, Rig, StartRig, env, pair_config, wait_for, write_config
+from conftest import (
+    BIN,
+    Observer,
+    Rig,
+    StartRig,
+    env,
+    pair_config,
+    wait_for,
+    write_config,
+    xfail_if_shared_memory_stall,
+)
 from test_rig import bag_impacts, core_impacts
 
 from huygens_ros.cli.processes import Node, Processes
@@ -26,8 +37,11 @@ PERIODS = 1500
 
 
 def paced_run(rigs: StartRig, tmp_path: Path, *extra: str) -> tuple[Rig, Observer]:
-    """A recorded run paced at 200x real time (~10 s), and an observer of its impacts."""
-    cfg = pair_config(tmp_path / "c.yaml", EPS)
+    """A recorded run paced at 200x real time (~10 s), and an observer of its impacts.
+
+    Its stall_timeout (20 s) outlasts every stall these tests make and ends a run left
+    standing by the known shared-memory limit well before the tests' own waits."""
+    cfg = pair_config(tmp_path / "c.yaml", EPS, analyzer={"stall_timeout": 20.0})
     rig = rigs("run", "--config", str(cfg), "--periods", str(PERIODS), "--rate", "200",
                "--record", str(tmp_path / "bag"), "--summary", str(tmp_path / "s.json"), *extra)
     obs = Observer(rig.announced_domain())
@@ -69,9 +83,11 @@ def test_a_stalled_clock_is_waited_for_and_the_run_stays_exact(
 
         stall(pid, 2.5, noticed=during)  # past its 1 s liveliness lease
         assert seen[1] == seen[0], seen
-        assert rig.wait(120) == 0, rig.text[-2000:]
+        code = rig.wait(120)
     finally:
         obs.close()
+    xfail_if_shared_memory_stall(code, rig.text, "data to the stopped clock never resumed")
+    assert code == 0, rig.text[-2000:]
     assert "lost clock_2" not in rig.text
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["stops"] == []
@@ -84,9 +100,11 @@ def test_a_stalled_analyzer_declares_no_live_clock_lost(rigs: StartRig, tmp_path
     rig, obs = paced_run(rigs, tmp_path)
     try:
         stall(rig.children()["analyzer"], 5.0)
-        assert rig.wait(120) == 0, rig.text[-2000:]
+        code = rig.wait(120)
     finally:
         obs.close()
+    xfail_if_shared_memory_stall(code, rig.text, "data to the stopped analyzer never resumed")
+    assert code == 0, rig.text[-2000:]
     assert "lost clock" not in rig.text
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["complete"] is True and summary["exact"] is True, summary["reason"]
@@ -164,11 +182,7 @@ def test_a_wall_in_one_process_repeats_only_the_statuses_it_sent(
         assert seen == sorted(seen) and len(seen) > 10, c
         # Sent again: the same numbers twice in a row.
         assert any(list(a) == list(b) for a, b in zip(got, got[1:], strict=False)), c
-    if code == 1 and any("run stalled" in ln for ln in rig.lines):
-        # Seen once in ~10 runs: after a reader of Fast DDS's shared-memory transport was
-        # stopped past its 1 s health check, data to it stopped for good (the class of
-        # eProsima/Fast-DDS#6485); stall_timeout ended the run, as it must.
-        pytest.xfail("data to the stopped analyzer never resumed (Fast DDS shared memory)")
+    xfail_if_shared_memory_stall(code, rig.text, "data to the stopped analyzer never resumed")
     assert code == 0, rig.text[-2000:]
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["complete"] is True and summary["exact"] is True, summary["reason"]
@@ -245,11 +259,9 @@ def test_a_loss_elsewhere_that_comes_back_fails_the_run(
     assert "this run is not exact" in err
     out = json.loads(summary.read_text())
     assert out["exact"] is False and out["complete"] is False
-    if nodes["analyzer"].code == 1 and "run stalled" in err:
-        # Seen once in ~20 runs: clock_1 stood still soon after clock_2, stopped past
-        # Fast DDS's 1 s shared-memory health check, came back (the class of
-        # eProsima/Fast-DDS#6485, not confirmed here); stall_timeout ended the run.
-        pytest.xfail("clock_1 stood still after its peer's return (Fast DDS shared memory)")
+    # Seen once in ~20 runs: clock_1 stood still soon after clock_2 came back.
+    xfail_if_shared_memory_stall(nodes["analyzer"].code, err,
+                                 "clock_1 stood still after its peer's return")
     assert nodes["analyzer"].code == 4
     assert "another host" in out["reason"] and "declared lost but is alive" in out["reason"]
 
@@ -283,6 +295,17 @@ def test_a_bad_analyzer_parameter_ends_the_run_at_once(tmp_path: Path) -> None:
     assert took < 6.0, f"{took:.1f} s"
 
 
+def refused(rig: Rig, pub: Any, msg: object) -> int:
+    """Publish `msg` until the rig ends, and its exit code. Sent once, a message can reach
+    a reader before the reader knows its writer, and a volatile reader drops it."""
+    def sent_and_ended() -> bool:
+        pub.publish(msg)
+        return rig.proc.poll() is not None
+
+    wait_for(sent_and_ended, 60, "the rig to refuse the stranger", poll=0.25)
+    return rig.wait(30)
+
+
 def test_a_stranger_on_the_impacts_topic_is_refused(rigs: StartRig, tmp_path: Path) -> None:
     from std_msgs.msg import Header
 
@@ -290,8 +313,7 @@ def test_a_stranger_on_the_impacts_topic_is_refused(rigs: StartRig, tmp_path: Pa
     try:
         pub = obs.node.create_publisher(Header, topics.IMPACTS, qos.data_qos())
         wait_for(lambda: pub.get_subscription_count() >= 3, 20, "the rig to hear the stranger")
-        pub.publish(convert.impact_msg(0, "clock_1"))  # another rig's clock_1, from t = 0
-        code = rig.wait(60)
+        code = refused(rig, pub, convert.impact_msg(0, "clock_1"))  # another rig's, t = 0
     finally:
         obs.close()
     assert code != 0
@@ -311,8 +333,7 @@ def test_a_stranger_on_the_crossings_topic_is_refused(rigs: StartRig, tmp_path: 
     try:
         pub = obs.node.create_publisher(Header, topics.CROSSINGS, qos.data_qos())
         wait_for(lambda: pub.get_subscription_count() >= 1, 20, "the analyzer to hear it")
-        pub.publish(convert.crossing_msg(10**9, "gate_7"))  # another lab's board
-        code = rig.wait(60)
+        code = refused(rig, pub, convert.crossing_msg(10**9, "gate_7"))  # another lab's
     finally:
         obs.close()
     assert code != 0
@@ -329,8 +350,8 @@ def test_a_malformed_status_is_refused_in_one_line(rigs: StartRig, tmp_path: Pat
         pub = obs.node.create_publisher(Int64MultiArray, topics.PHOTOGATE_STATUS,
                                         qos.status_qos(1.0))
         wait_for(lambda: pub.get_subscription_count() >= 1, 20, "the analyzer to hear it")
-        pub.publish(Int64MultiArray(data=[0, 1]))  # no run's photogate sends two numbers
-        code = rig.wait(60)
+        # No run's photogate sends two numbers.
+        code = refused(rig, pub, Int64MultiArray(data=[0, 1]))
     finally:
         obs.close()
     assert code != 0
