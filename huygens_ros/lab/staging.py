@@ -109,7 +109,7 @@ def run_command(prog: str, work: Callable[[], T], *, interrupted: str,
     except KeyboardInterrupt:
         if _COMMAND.written:
             left = ", ".join(str(p) for p in _COMMAND.written)
-            print(f"{prog}: interrupted after {left} was written whole", file=sys.stderr)
+            print(f"{prog}: interrupted; {left} written whole", file=sys.stderr)
         else:
             print(f"{prog}: interrupted; {interrupted}", file=sys.stderr)
         return 130, None

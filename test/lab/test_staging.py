@@ -73,7 +73,7 @@ def test_an_interrupt_as_the_output_goes_into_place_is_told_it_is_there(
         signal.signal(signal.SIGINT, previous)
     assert (code, got) == (130, None)
     assert (out / "x").read_text() == "x"
-    assert capsys.readouterr().err == f"prog: interrupted after {out} was written whole\n"
+    assert capsys.readouterr().err == f"prog: interrupted; {out} written whole\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
