@@ -133,21 +133,11 @@ def graph(periods: int, *, record: bool, config: str | None,
                   "messages": sum(summary.get("messages", {}).values())}
         if record:
             result.update(playback(Path(tmp), summary))
-            result["floor_seconds"] = _message_floor(Path(tmp), per_process)
+            from huygens_ros.studies.bench_graph import floor_seconds
+
+            result["floor_seconds"] = floor_seconds(Path(tmp) / "bag", Path(tmp),
+                                                    per_process=per_process, what="the run")
     return result
-
-
-def _message_floor(tmp: Path, per_process: int | None) -> float:
-    from huygens_ros.bag.reader import open_bag
-    from huygens_ros.cli.rig import auto_per_process
-    from huygens_ros.studies.bench_graph import floor_seconds
-
-    k = per_process or auto_per_process(int(open_bag(tmp / "bag").metadata["clocks"]))
-    try:
-        return floor_seconds(tmp / "bag", tmp, per_process=k)
-    except RuntimeError as e:
-        print(f"message floor not measured: {e}", flush=True)
-        return float("nan")
 
 
 def playback(tmp: Path, live: dict[str, Any]) -> dict[str, float]:

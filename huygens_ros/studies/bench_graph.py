@@ -113,28 +113,30 @@ def measure(*, clocks: int, per_process: int, wall: str, periods: int,
         from huygens_ros.bag.reader import open_bag
 
         period = bench_floor._period(open_bag(bag).metadata)
-        try:
-            floor = floor_seconds(bag, tmp, per_process=k)
-        except RuntimeError as e:
-            print(f"floor of {clocks} clocks ({wall}) not measured: {e}", flush=True)
-            floor = math.nan
+        floor = floor_seconds(bag, tmp, per_process=k, what=f"{clocks} clocks ({wall})")
     return Result(clocks, k, wall, periods, seconds, period, floor, exact)
 
 
-def floor_seconds(bag: Path, tmp: Path, *, per_process: int) -> float:
+def floor_seconds(bag: Path, tmp: Path, *, per_process: int | None, what: str) -> float:
     """The floor of a recorded run's messages: seconds for the same processes (`per_process`
-    clocks each) to send them with no logic, recording too."""
+    clocks each, None: the launcher's auto) to send them with no logic, recording too; nan
+    after one line naming `what` if the floor did not finish."""
     from huygens_ros.bag.reader import open_bag
+    from huygens_ros.cli.rig import auto_per_process
 
     info = open_bag(bag).metadata
     clocks = int(info["clocks"])
+    k = per_process or auto_per_process(clocks)
     lead = float(info["config"]["analyzer"].get("flow_lead", 100.0))
-    hosts = [list(range(i, min(i + per_process, clocks)))
-             for i in range(0, clocks, per_process)]
+    hosts = [list(range(i, min(i + k, clocks))) for i in range(0, clocks, k)]
     pattern = bench_floor.pattern_of(bag, hosts=hosts, lead=lead, record=True, tmp=tmp)
     with DomainLease() as lease:
         env = {**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id)}
-        return bench_floor.run_floor(pattern, domain=lease.domain_id, env=env)
+        try:
+            return bench_floor.run_floor(pattern, domain=lease.domain_id, env=env)
+        except RuntimeError as e:
+            print(f"floor of {what} not measured: {e}", flush=True)
+            return math.nan
 
 
 def main(*, clocks: list[int], per_process: int | None, walls: list[str], periods: int,
