@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import time
@@ -42,11 +43,35 @@ def paced_run(rigs: StartRig, tmp_path: Path, *extra: str) -> tuple[Rig, Observe
     Its stall_timeout (20 s) outlasts every stall these tests make and ends a run left
     standing by the known shared-memory limit well before the tests' own waits."""
     cfg = pair_config(tmp_path / "c.yaml", EPS, analyzer={"stall_timeout": 20.0})
-    rig = rigs("run", "--config", str(cfg), "--periods", str(PERIODS), "--rate", "200",
-               "--record", str(tmp_path / "bag"), "--summary", str(tmp_path / "s.json"), *extra)
-    obs = Observer(rig.announced_domain())
-    wait_for(lambda: obs.count("clock_2") >= 200, 60, "clock_2 knocking")
+    rig, obs, heard = _observed(rigs, tmp_path, cfg, extra)
+    if not heard and "clock_2 running" in rig.text:
+        # Rarely (3 times in ~40 fresh-clone runs) the test process's observer heard
+        # nothing of a run whose clocks said they ran: the test's own DDS, not the rig's.
+        # Such a run is started once more; a run that never ran fails at once.
+        shutil.rmtree(tmp_path / "bag", ignore_errors=True)
+        (tmp_path / "s.json").unlink(missing_ok=True)
+        rig, obs, heard = _observed(rigs, tmp_path, cfg, extra)
+    if not heard:
+        raise AssertionError(f"the observer heard {obs.count('clock_2')} impacts of "
+                             f"clock_2 in 40 s:\n{rig.text[-3000:]}")
     return rig, obs
+
+
+def _observed(rigs: StartRig, tmp_path: Path, cfg: Path, extra: tuple[str, ...]
+              ) -> tuple[Rig, Observer, bool]:
+    """The run and its observer, and whether it heard clock_2 knock (else both stopped)."""
+    rig = rigs("run", "--config", str(cfg), "--periods", str(PERIODS), "--rate", "200",
+               "--record", str(tmp_path / "bag"), "--summary", str(tmp_path / "s.json"),
+               *extra)
+    obs = Observer(rig.announced_domain())
+    try:
+        wait_for(lambda: obs.count("clock_2") >= 200, 40, "clock_2 knocking")
+    except AssertionError:
+        obs.close()
+        rig.proc.send_signal(signal.SIGINT)
+        rig.wait(60)
+        return rig, obs, False
+    return rig, obs, True
 
 
 def passed(deadline: float) -> Callable[[], bool]:
